@@ -18,11 +18,12 @@ import dataclasses
 import json
 import math
 import re
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import Any, ClassVar, Self, TypeVar
 
 _REGISTRY: dict[str, type[Payload]] = {}
+_COUNT_NAME = re.compile(r"[a-z][a-z0-9_]{0,39}").fullmatch
 
 
 class SchemaError(ValueError):
@@ -56,15 +57,26 @@ class Num:
         return f"{what} in [{self.lo:g}, {self.hi:g}]" + (f" {self.unit}" if self.unit else "")
 
     def check(self, value: Any) -> int | float | None:
-        if isinstance(value, bool):
-            return None
+        return self.checker()(value)
+
+    def checker(self) -> Callable[[Any], int | float | None]:
+        lo, hi, isfinite = self.lo, self.hi, math.isfinite
         if self.integer:
-            ok = isinstance(value, int)
-        else:
-            ok = isinstance(value, int | float) and math.isfinite(value)
-        if not ok or not self.lo <= value <= self.hi:
-            return None
-        return value if self.integer else float(value)
+
+            def check_integer(value: Any) -> int | None:
+                if value.__class__ is bool or not isinstance(value, int):
+                    return None
+                return value if lo <= value <= hi else None
+
+            return check_integer
+
+        def check_number(value: Any) -> float | None:
+            cls = value.__class__
+            if cls is not float and (cls is bool or not isinstance(value, int | float)):
+                return None
+            return float(value) if lo <= value <= hi and isfinite(value) else None
+
+        return check_number
 
     def json_schema(self) -> dict[str, Any]:
         out: dict[str, Any] = {"type": "integer" if self.integer else "number"}
@@ -89,11 +101,18 @@ class Vec:
         return f"list of {self.length} finite numbers in [{self.lo:g}, {self.hi:g}]{unit}"
 
     def check(self, value: Any) -> tuple[float, ...] | None:
-        if not isinstance(value, list | tuple) or len(value) != self.length:
-            return None
-        item = Num(self.lo, self.hi)
-        out = tuple(item.check(v) for v in value)
-        return None if any(v is None for v in out) else out  # type: ignore[return-value]
+        return self.checker()(value)
+
+    def checker(self) -> Callable[[Any], tuple[float, ...] | None]:
+        item, length = Num(self.lo, self.hi).checker(), self.length
+
+        def check_vector(value: Any) -> tuple[float, ...] | None:
+            if not isinstance(value, list | tuple) or len(value) != length:
+                return None
+            out = tuple(map(item, value))
+            return None if None in out else out  # type: ignore[return-value]
+
+        return check_vector
 
     def json_schema(self) -> dict[str, Any]:
         return {
@@ -117,11 +136,22 @@ class Text:
         return f"a string matching {self.pattern!r}"
 
     def check(self, value: Any) -> str | None:
-        if not isinstance(value, str):
-            return None
+        return self.checker()(value)
+
+    def checker(self) -> Callable[[Any], str | None]:
         if self.choices:
-            return value if value in self.choices else None
-        return value if re.fullmatch(self.pattern, value) else None
+            choices = frozenset(self.choices)
+
+            def check_choice(value: Any) -> str | None:
+                return value if isinstance(value, str) and value in choices else None
+
+            return check_choice
+        fullmatch = re.compile(self.pattern).fullmatch
+
+        def check_text(value: Any) -> str | None:
+            return value if isinstance(value, str) and fullmatch(value) else None
+
+        return check_text
 
     def json_schema(self) -> dict[str, Any]:
         if self.choices:
@@ -139,6 +169,9 @@ class Flag:
     def check(self, value: Any) -> bool | None:
         return value if isinstance(value, bool) else None
 
+    def checker(self) -> Callable[[Any], bool | None]:
+        return self.check
+
     def json_schema(self) -> dict[str, Any]:
         return {"type": "boolean"}
 
@@ -154,11 +187,19 @@ class Words:
         return f"list of at most {self.max_items} strings matching {self.pattern!r}"
 
     def check(self, value: Any) -> tuple[str, ...] | None:
-        if not isinstance(value, list | tuple) or len(value) > self.max_items:
-            return None
-        if not all(isinstance(v, str) and re.fullmatch(self.pattern, v) for v in value):
-            return None
-        return tuple(value)
+        return self.checker()(value)
+
+    def checker(self) -> Callable[[Any], tuple[str, ...] | None]:
+        fullmatch, max_items = re.compile(self.pattern).fullmatch, self.max_items
+
+        def check_words(value: Any) -> tuple[str, ...] | None:
+            if not isinstance(value, list | tuple) or len(value) > max_items:
+                return None
+            if not all(isinstance(v, str) and fullmatch(v) for v in value):
+                return None
+            return tuple(value)
+
+        return check_words
 
     def json_schema(self) -> dict[str, Any]:
         return {
@@ -179,11 +220,14 @@ class Counts:
         if not isinstance(value, Mapping):
             return None
         for k, v in value.items():
-            if not (isinstance(k, str) and re.fullmatch(r"[a-z][a-z0-9_]{0,39}", k)):
+            if not (isinstance(k, str) and _COUNT_NAME(k)):
                 return None
             if isinstance(v, bool) or not isinstance(v, int) or v < 0:
                 return None
         return dict(value)
+
+    def checker(self) -> Callable[[Any], dict[str, int] | None]:
+        return self.check
 
     def json_schema(self) -> dict[str, Any]:
         return {"type": "object", "additionalProperties": {"type": "integer", "minimum": 0}}
@@ -219,8 +263,14 @@ class Record:
     SCHEMA: ClassVar[str] = "?"
 
     def __post_init__(self) -> None:
-        for f in dataclasses.fields(self):  # type: ignore[arg-type]
-            object.__setattr__(self, f.name, _check_field(self.SCHEMA, f, getattr(self, f.name)))
+        schema, setattr_ = self.SCHEMA, object.__setattr__
+        for plan in _plan(type(self)):
+            value = getattr(self, plan.name)
+            checked = plan.check(value) if value is not None else None
+            if checked is None and (value is not None or not plan.nullable):
+                raise plan.error(schema, value)
+            if checked is not value:
+                setattr_(self, plan.name, checked)
         self.check_consistency()
 
     def check_consistency(self) -> None:
@@ -229,30 +279,33 @@ class Record:
     def to_dict(self) -> dict[str, Any]:
         """The JSON-ready mapping of the fields (tuples become lists)."""
         out: dict[str, Any] = {}
-        for f in dataclasses.fields(self):  # type: ignore[arg-type]
-            value = getattr(self, f.name)
+        for plan in _plan(type(self)):
+            value = getattr(self, plan.name)
             if isinstance(value, Record):
                 value = value.to_dict()
             elif isinstance(value, tuple):
                 value = list(value)
-            out[f.name] = value
+            out[plan.name] = value
         return out
 
     @classmethod
     def from_mapping(cls: type[R], data: Mapping[str, Any], prefix: str = "") -> R:
         """Validate ``data`` (without a ``schema`` entry) and build the record."""
-        names = {f.name: f for f in dataclasses.fields(cls)}  # type: ignore[arg-type]
-        for key in data:
-            if key not in names:
-                raise SchemaError(
-                    cls.SCHEMA, prefix + str(key), data[key], f"fields {', '.join(names)}"
-                )
+        plans = _plan(cls)
+        if len(data) != len(plans) or not all(p.name in data for p in plans):
+            names = [p.name for p in plans]
+            for key in data:
+                if key not in names:
+                    raise SchemaError(
+                        cls.SCHEMA, prefix + str(key), data[key], f"fields {', '.join(names)}"
+                    )
+            missing = next(name for name in names if name not in data)
+            raise SchemaError(cls.SCHEMA, prefix + missing, None, "present (field is missing)")
         kwargs: dict[str, Any] = {}
-        for name, f in names.items():
-            if name not in data:
-                raise SchemaError(cls.SCHEMA, prefix + name, None, "present (field is missing)")
+        for plan in plans:
+            name = plan.name
             value = data[name]
-            kind = f.metadata["kind"]
+            kind = plan.kind
             if isinstance(kind, Nested) and value is not None:
                 if not isinstance(value, Mapping):
                     raise SchemaError(cls.SCHEMA, prefix + name, value, kind.describe())
@@ -284,21 +337,43 @@ class Record:
         }
 
 
-def _check_field(schema: str, f: dataclasses.Field[Any], value: Any) -> Any:
-    kind = f.metadata["kind"]
-    if value is None:
-        if f.metadata["nullable"]:
-            return None
-        raise SchemaError(schema, f.name, value, kind.describe())
+@dataclass(frozen=True, slots=True)
+class _FieldPlan:
+    """One field's name, kind and compiled check (see :meth:`Num.checker` and kin)."""
+
+    name: str
+    kind: Kind
+    nullable: bool
+    check: Callable[[Any], Any]
+
+    def error(self, schema: str, value: Any) -> SchemaError:
+        allowed = self.kind.describe() + (" or null" if self.nullable and value is not None else "")
+        return SchemaError(schema, self.name, value, allowed)
+
+
+_PLANS: dict[type, tuple[_FieldPlan, ...]] = {}
+
+
+def _plan(cls: type) -> tuple[_FieldPlan, ...]:
+    """The record class's fields with their checks, compiled once per class (validation
+    runs for every sample received, about a thousand a second per sensor)."""
+    plans = _PLANS.get(cls)
+    if plans is None:
+        plans = tuple(
+            _FieldPlan(
+                f.name, f.metadata["kind"], f.metadata["nullable"], _checker(f.metadata["kind"])
+            )
+            for f in dataclasses.fields(cls)
+        )
+        _PLANS[cls] = plans
+    return plans
+
+
+def _checker(kind: Kind) -> Callable[[Any], Any]:
     if isinstance(kind, Nested):
-        if isinstance(value, kind.cls):
-            return value
-        raise SchemaError(schema, f.name, value, kind.describe())
-    checked = kind.check(value)
-    if checked is None:
-        allowed = kind.describe() + (" or null" if f.metadata["nullable"] else "")
-        raise SchemaError(schema, f.name, value, allowed)
-    return checked
+        cls = kind.cls
+        return lambda value: value if isinstance(value, cls) else None
+    return kind.checker()
 
 
 P = TypeVar("P", bound="Payload")
