@@ -143,9 +143,16 @@ def jacobian_derivatives(J6: np.ndarray, out: np.ndarray | None = None) -> np.nd
         out = np.empty((n, 6, n))
     v = J6[:3].T
     z = J6[3:].T
-    for k in range(n):
-        out[k, :3, k:] = np.cross(z[k], v[k:]).T
-        out[k, 3:, k:] = np.cross(z[k], z[k:]).T
-        out[k, :3, :k] = np.cross(z[:k], v[k]).T
-        out[k, 3:, :k] = 0.0
+    zv = _cross(z[:, None, :], v[None, :, :])  # [k, j] = z_k x v_j
+    zz = _cross(z[:, None, :], z[None, :, :])
+    upper = (np.arange(n)[:, None] <= np.arange(n)[None, :])[..., None]  # k <= j
+    out[:, :3, :] = np.where(upper, zv, zv.transpose(1, 0, 2)).transpose(0, 2, 1)
+    out[:, 3:, :] = np.where(upper, zz, 0.0).transpose(0, 2, 1)
     return out
+
+
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """a x b over the last axis, broadcasting (np.cross costs ~10 us a call in moveaxis)."""
+    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
+    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
+    return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=-1)

@@ -247,6 +247,16 @@ class CommandGenerator:
         self.result.error[:] = error
         return self._advance()
 
+    def primary_map(self, q: np.ndarray) -> np.ndarray:
+        """The primary term's matrix at ``q`` (rad): ``K' J+`` (n x m; rad/s per unit of
+        task error, m or rad), so that primary = primary_map(q) @ e (eq. 6 with the Tustin
+        gain K' = K / (1 + K T / 2), eq. 13). The term is linear in the error, so a caller
+        can prepare this matrix before the error is known; a copy, not reused."""
+        q = self._check_finite(self._check_shape(q))
+        self.kin.update(q)
+        self.task.jacobian(self.kin.J6, self.kin.rotation, self._J)
+        return self._k_primary * self.pinv.compute(self._J)
+
     def _check_shape(self, q) -> np.ndarray:
         if type(q) is not np.ndarray or q.dtype != np.float64:
             q = np.asarray(q, float)
