@@ -9,11 +9,14 @@ Per cycle (:meth:`Corrector.step`):
    plugin builds them. The 5-D task error of :class:`valter.generator.AxisTask` is
    ``[R e_s b (m, WORLD); r on the two TOOL axes other than b (rad)]``.
 2. **PV law** (paper eq. 6, Tustin step of :mod:`valter.generator.generator`): the
-   generator gives ``qdot = K' J+ e + K alpha (I - J+ J) grad Phi`` at the joint feedback
-   ``q``; the joint step ``dq = T qdot`` (T the ALTER period) is mapped back to the tool
-   pose by forward kinematics: ``dp = p(q + dq) - p(q)`` (mm, WORLD) and
-   ``dr = log(R(q + dq) R(q)^T)`` (deg, rotation vector, WORLD). With J of full rank this
-   is ``K' T e`` plus the null-space roll about the beam (:mod:`.redundancy`).
+   generator gives ``qdot = K' J+ e + K alpha (I - J+ J) grad Phi`` at the joints ``q``;
+   the joint step ``dq = T qdot`` (T the ALTER period) is mapped to the tool's motion
+   through the frame Jacobian, ``[dp; dr] = J6 dq`` (mm and deg, WORLD; dr a rotation
+   vector). With J of full rank this is the PV law's Cartesian step ``K' T e`` in the task
+   directions plus the null-space roll about the beam (:mod:`.redundancy`): the offset
+   the ALTER facility applies is Cartesian, so the curvature of the joint-space line
+   (``p(q + dq) - p(q) - J dq``, second order, below 0.01 mm at the step caps) is not
+   part of it.
 3. **Integration and mode frame**: ``(dp, dr)`` is added to the offset kept in WORLD axes,
    which is then expressed in the mode's axes: WORLD as is; TOOL ``R^T d``, ``R^T r`` with
    R the cycle's nominal tool rotation (the actual one with the applied rotation offset
@@ -25,6 +28,19 @@ Per cycle (:meth:`Corrector.step`):
    clamp the WORLD integrator is reset to what was sent (anti-windup).
 5. **Mode**: cumulative sends the change (this cycle's increment), non-cumulative the
    whole offset. Both give the controller the same offset sequence.
+
+Prepared in the slack, used in the reply: for fixed joints, steps 1-3 are linear in the
+three measured numbers (e_s, tilt_u, tilt_v). After a reply is written,
+:meth:`Corrector.prepare_roll` computes the null-space roll velocity and
+:meth:`Corrector.linearize`, at the joints predicted for the next request, the Jacobian,
+``K' J+``, the roll's motion and the mode's rotation, kept as a 6 x 3 matrix. The reply
+path is then a few dozen float operations in plain Python: numpy's per-call overhead,
+and the cache misses of a process that slept for most of the cycle, cost more than the
+arithmetic (docs/benchmarks.md, "Gateway reply path"). Using the joints predicted from
+the feedback's rate (:meth:`gateway.session.HostSession.joints_at`) instead of the
+request's own changes J by the change of that rate in one cycle, far below the wire's
+0.01 mm. A request for a cycle that was not prepared (the first, or after a gap) is
+prepared in the reply path, flagged ``prepared_late``.
 
 Without a valid measurement the corrector holds: no change, so cumulative sends zero and
 non-cumulative repeats the offset.
@@ -85,7 +101,8 @@ class Limits:
 class Correction:
     """One cycle's result: the reply, the error fed in (mode frame: mm and deg, or None
     while holding), the change of offset and the offset after it (mode frame, mm and
-    deg), the objective Phi, the roll added (deg) and what happened (``flags``)."""
+    deg), the objective Phi, the roll added (deg), the joints (deg) the correction was
+    linearised at and what happened (``flags``)."""
 
     reply: AlterData
     error: tuple[float, ...] | None
@@ -93,6 +110,7 @@ class Correction:
     total: tuple[float, ...]
     phi: float
     roll_deg: float
+    joints_deg: tuple[float, ...]
     flags: tuple[str, ...]
 
 
@@ -123,6 +141,32 @@ def tool_from_location(location, joints_deg) -> object:
     return Location.from_matrix(np.linalg.inv(world_flange) @ world_tool)
 
 
+@dataclass(frozen=True, slots=True)
+class Prepared:
+    """The correction's linearisation for the request of ``cycle`` (mod 2**16) at
+    ``joints_deg``: per WORLD component (mm, deg) the change of offset per mm of standoff
+    error and per deg of tilt u and v (``gain``), the roll's change (``roll``), the error in
+    the mode's frame per measured unit (``error``), and the mode's rotation ``nominal``
+    (rows of R, TOOL modes; None in WORLD). Plain tuples: the reply path reads them
+    with Python arithmetic, no numpy call."""
+
+    cycle: int
+    joints_deg: tuple[float, ...]
+    gain: tuple[tuple[float, float, float], ...]
+    roll: tuple[float, ...]
+    roll_deg: float
+    error: tuple[tuple[float, float, float], ...]
+    nominal: tuple[tuple[float, float, float], ...] | None
+
+
+#: WORLD twist (m, rad) -> ALTER units (mm, deg)
+UNITS = np.array([1000.0] * 3 + [math.degrees(1.0)] * 3)
+
+
+def _rows(a: np.ndarray) -> tuple[tuple[float, ...], ...]:
+    return tuple(tuple(row) for row in a.tolist())
+
+
 class Corrector:
     """The correction pipeline of one ALTER session (see the module docstring).
 
@@ -140,128 +184,169 @@ class Corrector:
         self.limits = Limits.effective(config, start)
         self.period_s = start.cycle_us / 1e6
         self._b, self._u, self._v = beam_axes(config.beam_tool)
-        self._axis = int(np.argmax(np.abs(self._b)))
-        self._others = [i for i in (0, 1, 2) if i != self._axis]
+        axis = int(np.argmax(np.abs(self._b)))
+        self._others = [i for i in (0, 1, 2) if i != axis]
         model, frame_id = load_puma560_model(tool=tool, wrist_limits=False)
         frame = model.frames[frame_id].name
         self.kin = FrameKinematics(model, frame)
-        self._after = FrameKinematics(model, frame)
         gen_config = GeneratorConfig(gain=config.gain, period=self.period_s, pinv="normal")
-        self.generator = CommandGenerator(self.kin, AxisTask(self._axis), gen_config)
-        # The secondary term costs ~0.4 ms (the Jacobian's derivatives), too much before the
-        # reply: it runs after the reply is written (:meth:`prepare_roll`) and its joint
-        # velocity is used in the next cycle; the roll varies slowly, one cycle is nothing.
+        self.generator = CommandGenerator(self.kin, AxisTask(axis), gen_config)
         self.roll_generator = None
         if config.redundancy:
             roll_kin = FrameKinematics(model, frame)
             self.roll_generator = CommandGenerator(
                 roll_kin,
-                AxisTask(self._axis),
+                AxisTask(axis),
                 gen_config,
                 puma_secondary(config.objective, config.roll_speed_deg_s, roll_kin),
             )
-        self._roll_qdot = np.zeros(6)
         self._zero_error = np.zeros(5)
-        self.phi = math.nan
-        self._log3, self._exp3 = pin.log3, pin.exp3
+        self._exp3 = pin.exp3
+        self._standoff_mm = config.standoff_mm
+        self._step = self.limits.step
+        self._total_cap = self.limits.total
+        self._scale = tuple(SCALE.tolist())
+        self.prepared: Prepared | None = None
+        self._roll_qdot: np.ndarray | None = None
+        self._phi = math.nan
         #: the offset sent so far, wire counts in the mode's axes
-        self.total = np.zeros(6, dtype=np.int64)
+        self.total = [0] * 6
         #: the PV law's integrated offset, WORLD axes, mm and deg
-        self.world_offset = np.zeros(6)
+        self.world_offset = [0.0] * 6
         self.roll_total_deg = 0.0
 
-    def step(self, joints_deg, measurement: Measurement | None, cycle: int) -> Correction:
-        """The reply to the request of ``cycle`` with the arm at ``joints_deg`` (degrees)."""
-        flags: list[str] = []
-        error: tuple[float, ...] | None = None
-        roll = 0.0
-        previous = self.total.copy()
-        if measurement is None:
-            flags.append("hold")
-        elif self.config.correct:
-            delta, error, roll, nominal = self._wanted(joints_deg, measurement)
-            self.world_offset += delta
-            wanted = np.rint(self._mode_frame(self.world_offset, nominal) * SCALE).astype(np.int64)
-            step = np.asarray(self.limits.step)
-            change = np.clip(wanted - self.total, -step, step)
-            if np.any(change != wanted - self.total):
-                flags.append("step_clamped")
-            total_cap = np.asarray(self.limits.total)
-            after = np.clip(self.total + change, -total_cap, total_cap)
-            if np.any(after != self.total + change):
-                flags.append("total_clamped")
-            self.total = after
-            if flags:  # anti-windup: the integrator holds what was actually sent
-                self.world_offset = self._world_frame(self.total / SCALE, nominal)
-            self.roll_total_deg += roll
-        change = self.total - previous
-        values = change if self.start.cumulative else self.total
-        reply = AlterData(cycle & 0xFF, *(float(v) for v in values / SCALE))
-        return Correction(
-            reply,
-            error,
-            tuple(float(v) for v in change / SCALE),
-            tuple(float(v) for v in self.total / SCALE),
-            self.phi,
-            roll,
-            tuple(flags),
-        )
-
-    def _mode_frame(self, world: np.ndarray, nominal: np.ndarray) -> np.ndarray:
-        """A WORLD offset (mm, deg) in the active mode's axes: TOOL is the nominal tool
-        frame of the cycle, so p' = p + R d and R' = R exp(r) give d = R^T d_w, r = R^T r_w."""
-        if self.start.world:
-            return world
-        return np.concatenate([nominal.T @ world[:3], nominal.T @ world[3:]])
-
-    def _world_frame(self, offset: np.ndarray, nominal: np.ndarray) -> np.ndarray:
-        if self.start.world:
-            return offset.copy()
-        return np.concatenate([nominal @ offset[:3], nominal @ offset[3:]])
-
-    def _wanted(
-        self, joints_deg, m: Measurement
-    ) -> tuple[np.ndarray, tuple[float, ...], float, np.ndarray]:
-        """The unclamped change of the WORLD offset (mm, deg), the error (mode frame), the
-        roll added (deg) and the nominal tool rotation of the cycle (the actual one with
-        the applied rotation offset taken out)."""
-        q = np.radians(np.asarray(joints_deg, dtype=float))
-        kin = self.kin
-        kin.update(q)
-        rotation, position = kin.rotation.copy(), kin.position.copy()
-        e_s = m.standoff_mm - self.config.standoff_mm
-        r_tool = math.radians(m.tilt_deg[0]) * self._u + math.radians(m.tilt_deg[1]) * self._v
-        e_world_mm = rotation @ (e_s * self._b)
-        task_error = np.empty(5)
-        task_error[:3] = e_world_mm / 1000.0
-        task_error[3:] = r_tool[self._others]
-        res = self.generator.step_error(q, task_error)
-        qdot = res.primary.copy()
-        roll = 0.0
-        if self.roll_generator is not None:
-            omega = kin.J6[3:] @ self._roll_qdot
-            roll_step = math.degrees(float(omega @ (rotation @ self._b)) * self.period_s)
-            scale = roll_scale(self.roll_total_deg, roll_step, self.config.roll_limit_deg)
-            qdot += scale * self._roll_qdot
-            roll = scale * roll_step
-        self._after.update(q + self.period_s * qdot)
-        dp = (self._after.position - position) * 1000.0
-        dr = np.degrees(self._log3(self._after.rotation @ rotation.T))
-        applied = np.radians(self.total[3:] / DEG)
-        if self.start.world:
-            nominal = self._exp3(-applied) @ rotation
-            error = np.concatenate([e_world_mm, np.degrees(rotation @ r_tool)])
-        else:
-            nominal = rotation @ self._exp3(-applied)
-            error = np.concatenate([e_s * self._b, np.degrees(r_tool)])
-        return np.concatenate([dp, dr]), tuple(float(v) for v in error), roll, nominal
-
     def prepare_roll(self, joints_deg) -> None:
-        """Compute the null-space roll velocity for the next cycle at ``joints_deg``
-        (degrees); call after the reply is written. No-op without redundancy."""
+        """Compute the null-space roll velocity (eq. 6's secondary term) at ``joints_deg``
+        (degrees), for the next cycle; call after the reply is written. The generator's
+        secondary term keeps state (its reversal damping), so this runs once per reply.
+        No-op without redundancy."""
         if self.roll_generator is None:
             return
         q = np.radians(np.asarray(joints_deg, dtype=float))
         res = self.roll_generator.step_error(q, self._zero_error)
-        self._roll_qdot[:] = res.secondary
-        self.phi = float(res.phi)
+        self._roll_qdot = res.secondary.copy()
+        self._phi = float(res.phi)
+
+    def linearize(self, joints_deg, cycle: int) -> Prepared:
+        """Linearise the correction at ``joints_deg`` (degrees) for the request of
+        ``cycle``: call after :meth:`prepare_roll`, with the joints predicted for the next
+        request. Depends only on its arguments and the state the last step left (the
+        offset, the roll so far, the roll velocity), so a replay gets the same result."""
+        q = np.radians(np.asarray(joints_deg, dtype=float))
+        roll_qdot = self._roll_qdot
+        primary = self.generator.primary_map(q)  # also evaluates self.kin at q
+        rotation, J6 = self.kin.rotation, self.kin.J6
+        b, u, v, others = self._b, self._u, self._v, self._others
+        task = np.zeros((5, 3))  # task error per mm of standoff error, per deg of tilt
+        task[:3, 0] = rotation @ b / 1000.0
+        task[3:, 1] = np.radians(u[others])
+        task[3:, 2] = np.radians(v[others])
+        gain = UNITS[:, None] * (J6 @ (self.period_s * primary @ task))
+        roll, roll_deg = np.zeros(6), 0.0
+        if roll_qdot is not None:
+            twist = UNITS * (J6 @ (self.period_s * roll_qdot))
+            step_deg = float(twist[3:] @ (rotation @ b))
+            scale = roll_scale(self.roll_total_deg, step_deg, self.config.roll_limit_deg)
+            roll, roll_deg = scale * twist, scale * step_deg
+        error = np.zeros((6, 3))
+        applied = np.radians(np.asarray(self.total[3:], float) / DEG)
+        if self.start.world:
+            error[:3, 0] = rotation @ b
+            error[3:, 1], error[3:, 2] = rotation @ u, rotation @ v
+            nominal = None
+        else:
+            error[:3, 0] = b
+            error[3:, 1], error[3:, 2] = u, v
+            nominal = _rows(rotation @ self._exp3(-applied))
+        self.prepared = Prepared(
+            cycle & 0xFFFF,
+            tuple(float(a) for a in joints_deg),
+            _rows(gain),
+            tuple(roll.tolist()),
+            roll_deg,
+            _rows(error),
+            nominal,
+        )
+        return self.prepared
+
+    def step(self, joints_deg, measurement: Measurement | None, cycle: int) -> Correction:
+        """The reply to the request of ``cycle``: with the linearisation prepared for it,
+        else prepared now at ``joints_deg`` (degrees)."""
+        flags: list[str] = []
+        error: tuple[float, ...] | None = None
+        roll = 0.0
+        previous = self.total
+        used_joints = tuple(float(a) for a in joints_deg)
+        if measurement is None:
+            flags.append("hold")
+        elif self.config.correct:
+            prep = self.prepared
+            if prep is None or prep.cycle != cycle & 0xFFFF:
+                prep = self.linearize(joints_deg, cycle)
+                flags.append("prepared_late")
+            used_joints = prep.joints_deg
+            e_s = measurement.standoff_mm - self._standoff_mm
+            t_u, t_v = measurement.tilt_deg
+            world = [
+                w + g0 * e_s + g1 * t_u + g2 * t_v + r
+                for w, (g0, g1, g2), r in zip(self.world_offset, prep.gain, prep.roll, strict=True)
+            ]
+            error = tuple(a * e_s + b * t_u + c * t_v for a, b, c in prep.error)
+            wanted = [
+                round(x * s)
+                for x, s in zip(_to_mode(world, prep.nominal), self._scale, strict=True)
+            ]
+            total, clamped_step, clamped_total = [], False, False
+            for before, want, limit, cap in zip(
+                previous, wanted, self._step, self._total_cap, strict=True
+            ):
+                change = min(max(want - before, -limit), limit)
+                clamped_step |= change != want - before
+                after = min(max(before + change, -cap), cap)
+                clamped_total |= after != before + change
+                total.append(after)
+            if clamped_step:
+                flags.append("step_clamped")
+            if clamped_total:
+                flags.append("total_clamped")
+            if clamped_step or clamped_total:  # anti-windup: hold what was actually sent
+                sent = [t / s for t, s in zip(total, self._scale, strict=True)]
+                world = _from_mode(sent, prep.nominal)
+            self.total, self.world_offset = total, world
+            roll = prep.roll_deg
+            self.roll_total_deg += roll
+        total, scale = self.total, self._scale
+        change = tuple((t - p) / s for t, p, s in zip(total, previous, scale, strict=True))
+        offset = tuple(t / s for t, s in zip(total, scale, strict=True))
+        reply = AlterData(cycle & 0xFF, *(change if self.start.cumulative else offset))
+        return Correction(reply, error, change, offset, self._phi, roll, used_joints, tuple(flags))
+
+    @property
+    def phi(self) -> float:
+        """The objective Phi where the roll was last prepared (nan without redundancy)."""
+        return self._phi
+
+
+def _to_mode(world: list[float], nominal) -> list[float]:
+    """A WORLD offset (mm, deg) in the mode's axes: TOOL is the nominal tool frame of the
+    cycle, so p' = p + R d and R' = R exp(r) give d = R^T d_w, r = R^T r_w."""
+    if nominal is None:
+        return world
+    (a, b, c), (d, e, f), (g, h, i) = nominal
+    x, y, z, rx, ry, rz = world
+    return [
+        a * x + d * y + g * z, b * x + e * y + h * z, c * x + f * y + i * z,
+        a * rx + d * ry + g * rz, b * rx + e * ry + h * rz, c * rx + f * ry + i * rz,
+    ]  # fmt: skip
+
+
+def _from_mode(offset: list[float], nominal) -> list[float]:
+    """The inverse of :func:`_to_mode`: d_w = R d, r_w = R r."""
+    if nominal is None:
+        return list(offset)
+    (a, b, c), (d, e, f), (g, h, i) = nominal
+    x, y, z, rx, ry, rz = offset
+    return [
+        a * x + b * y + c * z, d * x + e * y + f * z, g * x + h * y + i * z,
+        a * rx + b * ry + c * rz, d * rx + e * ry + f * rz, g * rx + h * ry + i * rz,
+    ]  # fmt: skip

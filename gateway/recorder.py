@@ -17,8 +17,9 @@ Topics, each message a JSON object (schemas below, or the bus payload's own):
   the standoff) and Phi, the roll added;
 - ``/gateway/event``: link and ALTER events, rejections, misses, faults, with a text.
 
-Chunks are flushed at least every 0.5 s (the recorder's own rule), so a SIGKILL loses at
-most the last second.
+Chunks are flushed at least every 0.5 s (the recorder's own rule, checked on each write
+and by the daemon's loop every 0.125 s through :meth:`GatewayRecorder.flush_if_due`), so
+a SIGKILL loses at most the last second.
 """
 
 from __future__ import annotations
@@ -67,6 +68,7 @@ CORRECTION = _schema(
     {
         "cycle": INT,
         "joints_deg": {"type": "array", "items": NUM},
+        "linearized_at_deg": {"type": "array", "items": NUM},
         "sample_key": {"anyOf": [STR, {"type": "null"}]},
         "sample_seq": {"anyOf": [INT, {"type": "null"}]},
         "standoff_error_mm": {"anyOf": [NUM, {"type": "null"}]},
@@ -96,11 +98,20 @@ TOPICS: dict[str, dict[str, Any] | type] = {
 }
 
 
+#: the gateway's MCAP chunk size (bytes); mcap's default is 1 MiB
+CHUNK_BYTES = 64 * 1024
+
+
 class GatewayRecorder:
     """All the gateway's channels in one MCAP file at ``path``."""
 
     def __init__(self, path: str, config: dict[str, Any]) -> None:
-        self.recorder = Recorder(path, profile="valter")
+        # No flusher thread (the loop calls flush_if_due) and small chunks, so that no
+        # other thread takes the GIL from the loop and closing a chunk takes well under a
+        # millisecond (0.5 s of a 4 ms session with 1 kHz samples is ~0.4 MB of JSON).
+        self.recorder = Recorder(
+            path, profile="valter", chunk_size=CHUNK_BYTES, background_flush=False
+        )
         for topic, schema in TOPICS.items():
             self.recorder.register(topic, schema)
         self.recorder.add_metadata("gateway.config", {k: str(v) for k, v in config.items()})
@@ -110,6 +121,15 @@ class GatewayRecorder:
         self, topic: str, obj: dict[str, Any] | CycleState, log_time_ns: int | None = None
     ) -> None:
         self.recorder.write(topic, obj, log_time_ns=log_time_ns)
+
+    def flush_if_due(self) -> bool:
+        """Close the chunk if it holds messages older than the flush interval (0.5 s)."""
+        return self.recorder.flush_if_due()
+
+    @property
+    def check_period_s(self) -> float:
+        """How often :meth:`flush_if_due` must be called (s)."""
+        return self.recorder.flush_interval_s / 4
 
     def close(self) -> None:
         self.recorder.close()

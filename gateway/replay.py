@@ -1,15 +1,15 @@
 """``valter-gateway --replay RUN.mcap``: rerun the correction offline and compare.
 
 The recording holds, per cycle, the inputs of the correction (``/gateway/correction``:
-the joint angles used and which sample, by key and sequence number) and every sample
-received (``/sensor``), with the session's ALTER_START and LOCATION_REPORT and the config
-used (``/config``). The replay rebuilds the :class:`gateway.correction.Corrector` of each
-session and feeds it the same inputs in the same order (step, then the redundancy term
-for the next cycle, as the daemon does). The sample *selection* (freshness, lockstep
-wait) is taken from the recording, since it depended on arrival times; everything after
-it (error, PV law, redundancy, clamps, mode, encoding) is recomputed and each reply's
-bytes compared with the recorded ones.
-"""
+the joint angles of the feedback and those the correction was linearised at, and which
+sample, by key and sequence number) and every sample received (``/sensor``), with the
+session's ALTER_START and LOCATION_REPORT and the config used (``/config``). The replay
+rebuilds the :class:`gateway.correction.Corrector` of each session and feeds it the same
+inputs in the same order (linearisation, step, then the redundancy term for the next
+cycle, as the daemon does). The sample *selection* (freshness, lockstep wait) is taken
+from the recording, since it depended on arrival times; everything after it (error, PV
+law, redundancy, clamps, mode, encoding) is recomputed and each reply's bytes compared
+with the recorded ones."""
 
 from __future__ import annotations
 
@@ -78,6 +78,7 @@ def replay(path: str | Path) -> ReplayResult:
                     d["sample_key"], s["seq"], s["cycle"], s["standoff_mm"],
                     tuple(s["tilt_deg"]), s["mono_ns"],
                 )  # fmt: skip
+            corrector.linearize(d.get("linearized_at_deg", d["joints_deg"]), d["cycle"])
             got = corrector.step(d["joints_deg"], m, d["cycle"]).reply.encode().hex()
             corrector.prepare_roll(d["joints_deg"])
             replies += 1

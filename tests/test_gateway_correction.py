@@ -142,3 +142,52 @@ def test_redundancy_raises_the_objective(pose):
         c.prepare_roll(q)
     assert abs(rolled) > 0.5
     assert np.isfinite(phi0)
+
+
+def test_the_linearised_step_is_the_pv_laws_cartesian_step(pose):
+    """The reply path's 6 x 3 map gives K' T e (eq. 6 with the Tustin gain of eq. 13): the
+    standoff error along the beam and the tilt about the TOOL axes u, v, in WORLD; the
+    joint step mapped through forward kinematics, p(q + T qdot) - p(q), adds only the
+    joint-space line's curvature, second order and within a hundredth of a millimetre."""
+    q, tool = pose
+    cfg = build_config({"redundancy": False})
+    c = Corrector(cfg, AlterStart(AlterMode(3)), tool)
+    prep = c.linearize(q, 7)
+    e_s, tilt = 1.5, (0.4, -0.3)
+    got = np.array(prep.gain) @ np.array([e_s, *tilt])
+
+    model, fid = load_puma560_model(tool=tool, wrist_limits=False)
+    data = model.createData()
+    qr = np.radians(q)
+    pin.framesForwardKinematics(model, data, qr)
+    before = data.oMf[fid].copy()
+    R = before.rotation
+    b, u, v = beam_axes(cfg.beam_tool)
+    k_t = cfg.gain / (1 + 0.5 * cfg.gain * c.period_s) * c.period_s
+    assert np.allclose(got[:3], k_t * e_s * (R @ b), atol=1e-9)
+    r_world = R @ (tilt[0] * u + tilt[1] * v)  # deg; the roll about the beam is free
+    beam = R @ b
+    assert np.allclose(got[3:] - (got[3:] @ beam) * beam, k_t * r_world, atol=1e-9)
+
+    others = [i for i in range(3) if i != int(np.argmax(np.abs(b)))]
+    r_tool = np.radians(tilt[0]) * u + np.radians(tilt[1]) * v
+    task_error = np.concatenate([R @ (e_s * b) / 1000.0, r_tool[others]])
+    qdot = c.generator.step_error(qr, task_error).primary.copy()
+    pin.framesForwardKinematics(model, data, qr + c.period_s * qdot)
+    after = data.oMf[fid]
+    through_fk = (after.translation - before.translation) * 1000.0
+    assert np.abs(got[:3] - through_fk).max() < 0.01
+    assert np.abs(got[:3]).max() > 0.3  # a real step, not zeros compared
+
+
+def test_a_prepared_cycle_and_a_late_one_give_the_same_reply(pose):
+    q, tool = pose
+    cfg = build_config({"redundancy": False})
+    m = Measurement("k", 0, 0, 21.0, (0.2, 0.1), 0)
+    early = Corrector(cfg, AlterStart(AlterMode(3)), tool)
+    early.linearize(q, 5)
+    late = Corrector(cfg, AlterStart(AlterMode(3)), tool)
+    a, b = early.step(q, m, 5), late.step(q, m, 5)
+    assert a.reply == b.reply and a.flags == () and b.flags == ("prepared_late",)
+    # prepared for another cycle: linearised again, in the reply path
+    assert early.step(q, m, 9).flags == ("prepared_late",)
