@@ -4,10 +4,12 @@ Each topic is a channel with ``message_encoding`` ``"json"`` and a schema of enc
 ``"jsonschema"``. ``mcap.writer.Writer`` keeps the open chunk in memory until it grows
 past ``chunk_size``; :class:`Recorder` also closes the chunk with ``Writer.flush()``
 (mcap >= 1.2: it finishes the chunk in progress and flushes the stream) whenever the
-oldest message in it is ``flush_interval_s`` old, checked on every write and by a
-background thread every ``flush_interval_s / 4``. So after a SIGKILL every message
-older than ``flush_interval_s`` (0.5 s) plus one check period is in the file: with
-host stalls of up to 0.2 s, all but the last second reads back (:mod:`.reader`).
+oldest message in it is ``flush_interval_s`` old, checked on every write and every
+``flush_interval_s / 4`` by a background thread or, with ``background_flush=False``,
+by the owner calling :meth:`Recorder.flush_if_due` (a real-time loop that must not share
+the GIL with another busy thread). So after a SIGKILL every message older than
+``flush_interval_s`` (0.5 s) plus one check period is in the file: with host stalls of
+up to 0.2 s, all but the last second reads back (:mod:`.reader`).
 
 Cost (docs/benchmarks.md, "MCAP recording"): a write() is some tens of microseconds,
 mostly JSON encoding; closing a chunk of 0.5 s of 1 kHz samples takes about 0.7 ms and
@@ -42,6 +44,7 @@ class Recorder:
         chunk_size: int = 1024 * 1024,
         compression: str = "zstd",
         profile: str = "",
+        background_flush: bool = True,
     ) -> None:
         if not 0 < flush_interval_s <= 1.0:
             raise ValueError(f"flush_interval_s {flush_interval_s!r}; allowed: 0 < s <= 1")
@@ -63,8 +66,12 @@ class Recorder:
         self._closed = False
         self._counts: dict[str, int] = {}
         self._stop = threading.Event()
-        self._flusher = threading.Thread(target=self._flush_loop, name="mcap-flush", daemon=True)
-        self._flusher.start()
+        self._flusher: threading.Thread | None = None
+        if background_flush:
+            self._flusher = threading.Thread(
+                target=self._flush_loop, name="mcap-flush", daemon=True
+            )
+            self._flusher.start()
 
     def __enter__(self) -> Recorder:
         return self
@@ -160,14 +167,23 @@ class Recorder:
         self._writer.flush()
         self._oldest_unflushed = None
 
+    def flush_if_due(self) -> bool:
+        """Close the open chunk if its oldest message is ``flush_interval_s`` old; True if
+        it did. Call every ``flush_interval_s / 4`` without the background thread."""
+        with self._lock:
+            oldest = self._oldest_unflushed
+            if self._closed or oldest is None:
+                return False
+            if time.monotonic() - oldest < self.flush_interval_s:
+                return False
+            self._flush_locked()
+            return True
+
     def _flush_loop(self) -> None:
         while not self._stop.wait(self.flush_interval_s / 4):
-            with self._lock:
-                if self._closed:
-                    return
-                oldest = self._oldest_unflushed
-                if oldest is not None and time.monotonic() - oldest >= self.flush_interval_s:
-                    self._flush_locked()
+            if self._closed:
+                return
+            self.flush_if_due()
 
     def close(self) -> None:
         """Write the summary and footer and close the file (idempotent)."""
@@ -178,4 +194,5 @@ class Recorder:
             self._closed = True
             self._writer.finish()
             self._file.close()
-        self._flusher.join()
+        if self._flusher is not None:
+            self._flusher.join()
