@@ -39,6 +39,9 @@ REASONS = (
     "stale",
 )
 
+#: sample keys whose parse :class:`SampleGate` keeps (a bound against key floods)
+KEYS_REMEMBERED = 1024
+
 
 def _non_finite(value: object) -> str | None:
     if isinstance(value, float):
@@ -68,6 +71,7 @@ class SampleGate:
     latest: Measurement | None = None
     _by_cycle: dict[int, Measurement] = field(default_factory=dict)
     _logged: set[tuple[str, str]] = field(default_factory=set)
+    _keys: dict[str, tuple[str, bool]] = field(default_factory=dict)
     last_reason: str = ""
 
     def verdict(self, m: Measurement | None) -> str:
@@ -84,9 +88,8 @@ class SampleGate:
 
     def offer(self, message: BusMessage) -> Measurement | None:
         """Check one received sample; the measurement when valid, else None (counted)."""
-        key = parse_sensor_key(message.key)
-        source = f"{key.kind}/{key.sensor_id}" if key else message.key
-        if key is None or key.health or key.robot != self.robot or source not in self.sources:
+        source, known = self._source(message.key)
+        if not known:
             self.reject(source, "unknown_source", f"key {message.key!r} not in {self.sources}")
             return None
         sample = message.payload
@@ -140,6 +143,25 @@ class SampleGate:
             if len(self._by_cycle) > 256:
                 del self._by_cycle[next(iter(self._by_cycle))]
         return m
+
+    def _source(self, key: str) -> tuple[str, bool]:
+        """The source name (``kind/id``) of a sample key and whether it may drive the
+        correction; remembered for up to :data:`KEYS_REMEMBERED` keys (parsing costs more
+        than the rest of the check)."""
+        found = self._keys.get(key)
+        if found is None:
+            parsed = parse_sensor_key(key)
+            source = f"{parsed.kind}/{parsed.sensor_id}" if parsed else key
+            known = (
+                parsed is not None
+                and not parsed.health
+                and parsed.robot == self.robot
+                and source in self.sources
+            )
+            found = (source, known)
+            if len(self._keys) < KEYS_REMEMBERED:
+                self._keys[key] = found
+        return found
 
     def for_cycle(self, cycle: int) -> Measurement | None:
         """The valid sample tagged with request ``cycle`` (modulo 65536), if it arrived."""

@@ -55,6 +55,8 @@ class SerialTransport:
                 self.fd = self.serial.fileno()
             except (AttributeError, NotImplementedError, OSError, ValueError):
                 self.fd = None
+        #: the fd read directly (devices and ptys; a socket:// port is read through pyserial)
+        self._raw_fd = self.fd if not port.startswith("socket://") else None
         if self.fd is not None:
             loop.add_reader(self.fd, self._readable)
         else:
@@ -67,7 +69,14 @@ class SerialTransport:
     def _readable(self) -> None:
         now = time.monotonic_ns()
         try:
-            data = self.serial.read(65536)
+            if self._raw_fd is not None:
+                # pyserial's read() adds a select() and Python overhead per call (~20 us);
+                # the loop already knows the fd is readable, and it is non-blocking.
+                data = os.read(self._raw_fd, 65536)
+            else:
+                data = self.serial.read(65536)
+        except BlockingIOError:
+            return
         except (serial.SerialException, OSError) as exc:
             self._lost(f"read failed: {exc}")
             return
