@@ -107,6 +107,21 @@ def _sources(value: Any) -> Any:
     return tuple(value)
 
 
+def _cpus(value: Any) -> Any:
+    if isinstance(value, str):
+        value = [s for s in value.split(",") if s.strip()]
+    if not isinstance(value, list | tuple):
+        return None
+    out = []
+    for v in value:
+        if isinstance(v, str) and re.fullmatch(r"\s*\d+\s*", v):
+            v = int(v)
+        if isinstance(v, bool) or not isinstance(v, int) or not 0 <= v < 4096:
+            return None
+        out.append(v)
+    return tuple(sorted(set(out)))
+
+
 def _endpoints(value: Any) -> Any:
     if isinstance(value, str):
         value = [value]
@@ -136,6 +151,24 @@ OPTIONS: dict[str, Option] = {
     "reopen_max_s": Option(
         5.0, _number(0.05, 60.0), "a number in [0.05, 60] s",
         "longest wait between reopen attempts (default 5)", "S",
+    ),
+    # the loop thread's scheduling (gateway.realtime)
+    "realtime_priority": Option(
+        0, _number(0, 99, integer=True), "an integer in [0, 99]",
+        "SCHED_FIFO priority of the loop thread and the stall monitor (1-99; needs root, "
+        "CAP_SYS_NICE or an rtprio limit; refused at start if not allowed); 0: the normal "
+        "scheduler (default 0)", "PRIO",
+    ),
+    "cpus": Option(
+        (), _cpus, "a list of CPU numbers, e.g. [1] or 2,3",
+        "CPUs the loop thread and the stall monitor may run on, comma-separated (default: "
+        "all)", "N,...",
+    ),
+    "stall_threshold_ms": Option(
+        2.5, _number(1.5, 1000.0), "a number in [1.5, 1000] ms",
+        "a gap this long in the stall monitor's 0.5 ms wake-ups is a host stall, and misses "
+        "it overlaps are classed host_stall (valter.stall; the daemon's GIL switch interval "
+        "is 0.5 ms, so its own Python work delays the monitor by less) (default 2.5)", "MS",
     ),
     # the clock
     "clock": Option(
@@ -273,6 +306,9 @@ class GatewayConfig:
     baud: int
     reopen_initial_s: float
     reopen_max_s: float
+    realtime_priority: int
+    cpus: tuple[int, ...]
+    stall_threshold_ms: float
     clock: str
     lockstep_wait_ms: float
     correct: bool

@@ -33,6 +33,9 @@ def test_defaults_are_valid_and_complete():
         ({"sources": ["bad key!"]}, ["sources", "KIND/ID"]),
         ({"standoff_mm": 500}, ["standoff_mm = 500", "within"]),
         ({"baud": True}, ["baud = True"]),
+        ({"realtime_priority": 100}, ["realtime_priority = 100", "[0, 99]"]),
+        ({"cpus": [0, -1]}, ["cpus = [0, -1]", "CPU numbers"]),
+        ({"stall_threshold_ms": 1.0}, ["stall_threshold_ms = 1.0", "[1.5, 1000]"]),
     ],
 )
 def test_bad_values_name_key_value_and_allowed(values, words):
@@ -40,6 +43,12 @@ def test_bad_values_name_key_value_and_allowed(values, words):
         build_config(values, "test.toml")
     for w in words:
         assert w in str(err.value)
+
+
+def test_cpus_from_a_list_or_the_command_line():
+    assert build_config({"cpus": [3, 1, 1]}).cpus == (1, 3)
+    assert build_config({"cpus": "2,0"}).cpus == (0, 2)
+    assert build_config({}).cpus == ()
 
 
 def test_negative_beam_axis_as_a_separate_argument():
