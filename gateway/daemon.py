@@ -4,9 +4,14 @@ correction, telemetry and the recording.
 The reply path, per CYCLE_REQUEST, with nothing else before the write: the request's
 last byte is read (``read_ns``) -> the link and the session decode it -> the sample is
 chosen (wall: the freshest valid one, never waiting; lockstep: the one tagged with the
-request's cycle, waiting at most ``lockstep_wait_ms``) -> :class:`Corrector` ->
-ALTER_DATA encoded and written (``written_ns``). Only then: deadline accounting, the hold
-watchdog, telemetry, the recording and the redundancy term for the next cycle.
+request's cycle, waiting at most ``lockstep_wait_ms``) -> :meth:`Corrector.step` with the
+linearisation prepared for this cycle -> ALTER_DATA encoded and written
+(``written_ns``). Only then, once every request of the read is answered
+(``loop.call_soon``): the redundancy term and the linearisation for the next cycle,
+deadline accounting, the hold watchdog, telemetry, the recording and a garbage
+collection. When one read holds several requests, each is answered before any of that
+work, except the next cycle's preparation, which keeps its order (step k, prepare k + 1,
+step k + 1, as ``--replay`` repeats it).
 
 A lost port (EIO, hangup, vanished device) closes the transport and reopens the same path
 with exponential backoff, then restarts the link; a link restart or ALTER_END from the
@@ -24,6 +29,7 @@ import json
 import logging
 import math
 import signal
+import sys
 import time
 from collections import deque
 from dataclasses import dataclass, field
@@ -32,12 +38,14 @@ from typing import Any
 
 import serial
 
+from gateway import realtime
 from gateway.config import GatewayConfig
 from gateway.correction import Correction, Corrector, Measurement, tool_from_location
 from gateway.deadline import DeadlineTracker
 from gateway.recorder import GatewayRecorder
 from gateway.safety import DataWatchdog, SampleGate
 from gateway.session import (
+    AlterState,
     ControllerError,
     Ended,
     HostSession,
@@ -59,6 +67,9 @@ log = logging.getLogger("gateway")
 #: acknowledged (DDCMP ack_delay is 20 ms; a LOCATION_REPORT takes 32 ms at 19200 baud)
 LINGER_S = 0.25
 
+#: the stall monitor's sleep between wake-ups, and the GIL switch interval (s)
+STALL_PERIOD_S = 0.0005
+SWITCH_INTERVAL_S = 0.0005
 #: queued samples that force a drain even mid-ALTER (bounds memory if requests stop)
 INBOX_DRAIN = 256
 #: how often samples are collected from Zenoh between requests, and while a lockstep
@@ -100,6 +111,53 @@ class RunStats:
         }
 
 
+@dataclass(frozen=True, slots=True)
+class Answered:
+    """A reply written, waiting for the work after it (accounting, recording, the next
+    cycle's preparation): the request, read and write times (monotonic ns), the loop
+    thread's CPU time in between (ns), the sample, joints (deg) and correction used,
+    extra flags and the ALTER session it belonged to."""
+
+    request: CycleRequest
+    read_ns: int
+    written_ns: int
+    cpu_ns: int
+    m: Measurement | None
+    joints: list[float]
+    reply: AlterData
+    correction: Correction | None
+    extra: tuple[str, ...]
+    alter: AlterState
+
+
+@dataclass
+class SliceTimes:
+    """Durations (ns) of the loop's work items after the replies: the longest is how long
+    a request arriving meanwhile could wait before it is read."""
+
+    count: int = 0
+    longest_ns: int = 0
+    over_1ms: int = 0
+    longest_by_work: dict[str, int] = field(default_factory=dict)
+
+    def record(self, work: str, duration_ns: int) -> None:
+        self.count += 1
+        self.longest_ns = max(self.longest_ns, duration_ns)
+        self.over_1ms += duration_ns > 1_000_000
+        if duration_ns > self.longest_by_work.get(work, 0):
+            self.longest_by_work[work] = duration_ns
+
+    def summary(self) -> dict[str, Any]:
+        return {
+            "loop_slices": self.count,
+            "loop_slice_max_ms": round(self.longest_ns / 1e6, 4),
+            "loop_slices_over_1ms": self.over_1ms,
+            "loop_slice_max_ms_by_work": {
+                k: round(v / 1e6, 4) for k, v in sorted(self.longest_by_work.items())
+            },
+        }
+
+
 def zenoh_config(config: GatewayConfig):
     """The Zenoh session config of ``config`` (file, listen, connect; valter.bus rules)."""
     from valter.bus import config_from_args
@@ -127,7 +185,12 @@ class Gateway:
             config.max_tilt_deg,
         )
         self.watchdog = DataWatchdog(config.hold_limit_ms / 1000.0)
-        self.stall = StallMonitor()
+        # The loop and the stall monitor hand the GIL to each other within this, so
+        # neither delays the other longer (Python's default is 5 ms).
+        sys.setswitchinterval(SWITCH_INTERVAL_S)
+        self.stall = StallMonitor(
+            threshold_s=config.stall_threshold_ms / 1000.0, period_s=STALL_PERIOD_S
+        )
         self.deadline = DeadlineTracker(self.stall, wall_clock=config.clock == "wall")
         self.stats = RunStats()
         self.counters: dict[str, int] = {}
@@ -151,6 +214,11 @@ class Gateway:
         self._loop: asyncio.AbstractEventLoop | None = None
         self._connecting: asyncio.Task | None = None
         self._inbox: deque[BusMessage] = deque()
+        self._answered: deque[Answered] = deque()
+        self._unprepared: deque[tuple[int, list[float]]] = deque()  # cycle and joints (deg)
+        self._work: deque = deque()
+        self._working = False
+        self.slices = SliceTimes()
         self._checked: list[tuple[BusMessage, str]] = []  # message and the gate's verdict
 
     # --- life cycle ------------------------------------------------------------------
@@ -167,9 +235,11 @@ class Gateway:
             loop.add_signal_handler(sig, self.request_stop, f"signal {sig.name}")
         if cfg.record:
             self.recorder = GatewayRecorder(cfg.record, cfg.to_dict())
-        self.stall.start()
         try:
             self._zenoh = open_session(zenoh_config(cfg))
+            # after Zenoh (its threads stay normal), before the stall monitor (it inherits)
+            self._event("scheduling", realtime.apply(cfg.realtime_priority, cfg.cpus))
+            self.stall.start()
             # No collection may interrupt a reply: start-up objects go to the permanent
             # generation and the loop collects in the slack after each reply instead.
             gc.collect()
@@ -177,6 +247,8 @@ class Gateway:
             gc.disable()
             self.telemetry = Telemetry(self._zenoh, cfg.robot, self._status("linking"))
             self._sample_tick()
+            if self.recorder is not None:
+                loop.call_later(self.recorder.check_period_s, self._flush_tick)
             if cfg.duration_s:
                 loop.call_later(cfg.duration_s, self.request_stop, "duration reached")
             self._connecting = asyncio.create_task(self._connect())
@@ -300,6 +372,7 @@ class Gateway:
         self._record_message("/alter/start", ev.start)
         self._in_session = True
         self.corrector = None
+        self._unprepared.clear()
         self._ending = False
         self._session_cycles = 0
         self.deadline.begin()
@@ -319,6 +392,7 @@ class Gateway:
         tool = tool_from_location(ev.report, ev.report.joints)
         self.corrector = Corrector(self.config, alter.start, tool)
         self.corrector.prepare_roll(self.session.joints_deg)
+        self.corrector.linearize(self.session.joints_deg, alter.start.first_cycle)
         self.watchdog.begin(self._session_time(time.monotonic_ns()))
         self._event("corrector", f"tool {tool} limits {self.corrector.limits}")
 
@@ -331,6 +405,7 @@ class Gateway:
                 self.request_stop(f"{self.stats.sessions} ALTER sessions done")
         self.session.alter = None
         self.corrector = None
+        self._unprepared.clear()
         self._pending = None
         if self._pending_timer is not None:
             self._pending_timer.cancel()
@@ -377,6 +452,8 @@ class Gateway:
         corrector, alter = self.corrector, self.session.alter
         if alter is None:
             return
+        cpu_ns = time.thread_time_ns()
+        self._prepare_next()  # only when an earlier request of this read is not prepared
         joints = self.session.joints_at(request.cycle)
         if corrector is None:
             correction = None
@@ -389,25 +466,64 @@ class Gateway:
         if self.transport is not None:
             self.transport.write(wire)
         written_ns = time.monotonic_ns()
-        self._after_reply(request, read_ns, written_ns, m, joints, reply, correction, extra)
+        cpu_ns = time.thread_time_ns() - cpu_ns
+        self._answered.append(
+            Answered(
+                request, read_ns, written_ns, cpu_ns, m, joints, reply, correction, extra, alter
+            )
+        )
+        self._unprepared.append((request.cycle, joints))
+        self._later(self._prepare_next, self._account, self._drain_samples, self._collect_garbage)
 
-    def _after_reply(
-        self,
-        request: CycleRequest,
-        read_ns: int,
-        written_ns: int,
-        m: Measurement | None,
-        joints: list[float],
-        reply: AlterData,
-        correction: Correction | None,
-        extra: tuple[str, ...],
-    ) -> None:
-        alter = self.session.alter
-        assert alter is not None
+    def _later(self, *work) -> None:
+        """Queue ``work`` to run after every request of this read is answered, one item per
+        loop iteration so that a request arriving meanwhile waits for one item at most
+        (``loop_slice`` in the summary: how long the longest took)."""
+        for item in work:
+            if item not in self._work:
+                self._work.append(item)
+        if not self._working:
+            self._working = True
+            self._loop.call_soon(self._work_one)
+
+    def _work_one(self) -> None:
+        t0 = time.monotonic_ns()
+        work = self._work.popleft()
+        work()
+        self.slices.record(work.__name__, time.monotonic_ns() - t0)
+        if self._work:
+            self._loop.call_soon(self._work_one)
+        else:
+            self._working = False
+
+    def _account(self) -> None:
+        while self._answered:
+            self._after_reply(self._answered.popleft())
+
+    def _prepare_next(self) -> None:
+        """The redundancy term and the linearisation for the cycle after each reply not
+        yet prepared for, in reply order (the order the replay repeats)."""
+        while self._unprepared:
+            cycle, joints = self._unprepared.popleft()
+            if self.corrector is not None:
+                self.corrector.prepare_roll(joints)
+                following = (cycle + 1) & 0xFFFF
+                self.corrector.linearize(self.session.joints_at(following), following)
+
+    def _after_reply(self, done: Answered) -> None:
+        request, read_ns, written_ns, m = done.request, done.read_ns, done.written_ns, done.m
+        joints, reply, correction, extra = done.joints, done.reply, done.correction, done.extra
+        alter = done.alter
         start = alter.start
         cycle_s = start.cycle_us / 1e6
         timing = self.deadline.record(
-            request, read_ns, written_ns, alter.deadline_s, cycle_s, start.reply_lead
+            request,
+            read_ns,
+            written_ns,
+            alter.deadline_s,
+            cycle_s,
+            start.reply_lead,
+            cpu_ns=done.cpu_ns,
         )
         self.stats.cycles += 1
         self._session_cycles += 1
@@ -420,22 +536,23 @@ class Gateway:
             flags.append("off_grid")
         if timing.miss:
             flags.append("miss")
-            self._event("miss", f"cycle {request.cycle}: {timing.miss}, {timing.latency_ms:.3f} ms")
+            self._event(
+                "miss",
+                f"cycle {request.cycle}: {timing.miss}, {timing.latency_ms:.3f} ms (CPU "
+                f"{done.cpu_ns / 1e6:.3f} ms; flags {' '.join(flags) or 'none'})",
+            )
         if m is not None:
             err = m.standoff_mm - self.config.standoff_mm
             self.stats.standoff_errors.append(err)
             if self._session_cycles * cycle_s > 1.0:
                 self.stats.settled_errors.append(err)
-        if self.corrector is not None:
-            self.corrector.prepare_roll(joints)
+        if self.corrector is not None and self.session.alter is alter:
             now_s = self._session_time(read_ns)
             if self.watchdog.update(now_s, m is not None) and not self._ending:
                 self._data_lost(request.cycle)
         self._record_cycle(
-            request, read_ns, written_ns, m, joints, reply, correction, timing, flags
+            start, request, read_ns, written_ns, m, joints, reply, correction, timing, flags
         )
-        self._drain_samples()
-        self._collect_garbage()
 
     def _collect_garbage(self) -> None:
         """Young objects every cycle, the middle generation every 10th, all every 1000th:
@@ -460,9 +577,8 @@ class Gateway:
         self._state = "ending"
 
     def _record_cycle(
-        self, request, read_ns, written_ns, m, joints, reply, correction, timing, flags
+        self, start, request, read_ns, written_ns, m, joints, reply, correction, timing, flags
     ):
-        start = self.session.alter.start
         zero = (0.0,) * 6
         state = CycleState(
             robot=self.config.robot,
@@ -495,6 +611,9 @@ class Gateway:
             {
                 "cycle": request.cycle,
                 "joints_deg": joints,
+                "linearized_at_deg": (
+                    list(correction.joints_deg) if correction is not None else joints
+                ),
                 "sample_key": m.key if m is not None else None,
                 "sample_seq": m.seq if m is not None else None,
                 "standoff_error_mm": (
@@ -530,6 +649,17 @@ class Gateway:
             self._drain_samples()
         if self._stop is not None and not self._stop.is_set():
             self._loop.call_later(SAMPLE_POLL_S, self._sample_tick)
+
+    def _flush_tick(self) -> None:
+        """Queue the recording's chunk check as loop work, every ``check_period_s``."""
+        if self.recorder is None or (self._stop is not None and self._stop.is_set()):
+            return
+        self._later(self._flush_recording)
+        self._loop.call_later(self.recorder.check_period_s, self._flush_tick)
+
+    def _flush_recording(self) -> None:
+        if self.recorder is not None:
+            self.recorder.flush_if_due()
 
     def _wait_tick(self) -> None:
         """While a lockstep request waits for its sample: collect every
@@ -626,7 +756,10 @@ class Gateway:
             )
 
     def summary(self) -> dict[str, Any]:
-        return self.stats.summary(self.deadline, self.gate, self.stall.summary().count)
+        return {
+            **self.stats.summary(self.deadline, self.gate, self.stall.summary().count),
+            **self.slices.summary(),
+        }
 
 
 def _json_safe(value: Any) -> bool:

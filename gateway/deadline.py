@@ -3,10 +3,18 @@
 For each cycle the latency is the time from the request's last byte read to the reply's
 last byte written (``time.monotonic_ns``), its margin the host deadline
 (:func:`valter.protocol.timing.budget`, from the request's last byte) minus the latency.
-A miss is classified (the first that applies):
+The loop thread's CPU time over the same interval (``time.thread_time_ns``, which does
+not advance while the thread is descheduled) is kept too: latency minus CPU time is how
+long the loop thread was not running while it answered, its own scheduling gap. The
+reply path makes no blocking call and no other thread of the daemon holds the GIL for
+long (the stall monitor's wake-ups are microseconds), so a gap there means the host did
+not run the thread: a hypervisor pause of its vCPU, which the stall monitor, whose thread
+may be on the other vCPU, cannot always see. A miss is classified (the first that
+applies):
 
 - ``host_stall``: the :class:`valter.stall.StallMonitor` saw a scheduling gap overlapping
-  the cycle (from the previous request to this reply), whatever else went wrong;
+  the cycle (from the previous request to this reply), or the loop thread was off the
+  CPU for longer than the monitor's threshold while answering; whatever else went wrong;
 - ``gateway``: our own latency exceeded the deadline;
 - ``controller``: the controller flagged REPLY_MISSED for a reply we wrote in time, or
   (wall clock) the request arrived off its grid by more than ``grid_tolerance_s``.
@@ -43,6 +51,7 @@ class DeadlineTracker:
     wall_clock: bool = True
     grid_tolerance_s: float = 0.005
     latencies_ms: list[float] = field(default_factory=list)
+    cpu_ms: list[float] = field(default_factory=list)
     misses: dict[str, int] = field(default_factory=lambda: dict.fromkeys(MISS_CLASSES, 0))
     off_grid: int = 0
     _in_time: deque[tuple[int, bool]] = field(default_factory=lambda: deque(maxlen=16))
@@ -62,8 +71,13 @@ class DeadlineTracker:
         deadline_s: float,
         cycle_s: float,
         reply_lead: int,
+        *,
+        cpu_ns: int | None = None,
     ) -> CycleTiming:
+        """One cycle; ``cpu_ns`` is the loop thread's CPU time from read to write (None:
+        unknown)."""
         latency_s = (written_ns - read_ns) / 1e9
+        cpu_s = None if cpu_ns is None else cpu_ns / 1e9
         margin_s = deadline_s - latency_s
         # In lockstep the controller's clock waits for the reply: no wall deadline applies.
         late = self.wall_clock and margin_s < 0
@@ -80,7 +94,10 @@ class DeadlineTracker:
         stalled = False
         if self.stall_monitor is not None and (late or flagged or off_grid):
             start = self._last_request_ns if self._last_request_ns is not None else read_ns
-            stalled = bool(self.stall_monitor.stalls_between(start, written_ns))
+            off_cpu_s = latency_s - cpu_s if cpu_s is not None else 0.0
+            stalled = off_cpu_s > self.stall_monitor.threshold_s or bool(
+                self.stall_monitor.stalls_between(start, written_ns)
+            )
         miss: str | None = None
         if late or (flagged and our_reply_in_time) or off_grid:
             if stalled:
@@ -95,11 +112,18 @@ class DeadlineTracker:
         self._in_time.append((request.cycle, not late))
         self._last_request_ns, self._last_cycle = read_ns, request.cycle
         self.latencies_ms.append(latency_s * 1e3)
+        if cpu_s is not None:
+            self.cpu_ms.append(cpu_s * 1e3)
         return CycleTiming(latency_s * 1e3, margin_s * 1e3, miss, off_grid)
 
     def percentiles(self) -> dict[str, float | None]:
-        """Latency p50, p99, p99.9 and max (ms); None before the first cycle."""
-        return latency_summary(self.latencies_ms)
+        """Latency p50, p99, p99.9 and max (ms), and the same of the reply's CPU time
+        (``cpu_p50_ms``, ...); None before the first cycle."""
+        cpu = latency_summary(self.cpu_ms)
+        return {
+            **latency_summary(self.latencies_ms),
+            **{k.replace("latency_", "cpu_"): v for k, v in cpu.items()},
+        }
 
 
 def latency_summary(latencies_ms: list[float]) -> dict[str, float | None]:

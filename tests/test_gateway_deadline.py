@@ -69,3 +69,23 @@ def test_latency_summary_percentiles():
     assert s["latency_p50_ms"] == 500.5 and s["latency_max_ms"] == 1000.0
     assert 990 < s["latency_p99_ms"] < s["latency_p999_ms"] <= 1000.0
     assert latency_summary([])["latency_p99_ms"] is None
+
+
+def test_the_loop_thread_off_the_cpu_is_a_host_stall():
+    """A late reply whose thread ran for a fraction of its latency was descheduled (the
+    stall monitor, on another vCPU, saw nothing); one that computed all along is ours."""
+    monitor = StallMonitor(threshold_s=0.006, period_s=0.0005)  # not started: sees no gap
+    tracker = DeadlineTracker(monitor)
+    t = 10**12
+    read, written = t, t + 7 * MS
+
+    def record(cycle, cpu_ms):
+        return tracker.record(
+            CycleRequest(cycle), read + cycle * 28 * MS, written + cycle * 28 * MS,
+            DEADLINE_S, CYCLE_S, 1, cpu_ns=int(cpu_ms * MS),
+        )  # fmt: skip
+
+    assert record(0, 0.3).miss == "host_stall"  # 6.7 ms off the CPU
+    assert record(1, 6.9).miss == "gateway"  # computed for 6.9 ms
+    assert record(2, 2.0).miss == "gateway"  # 5 ms off the CPU: below the 6 ms threshold
+    assert tracker.percentiles()["cpu_max_ms"] == 6.9
