@@ -96,6 +96,31 @@ def _tool(text: str) -> tuple[float, ...]:
     return values
 
 
+def _bounded_int(lo: int, hi: int):
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(
+                f"{text!r}; allowed: an integer in [{lo}, {hi}]"
+            ) from None
+        if not lo <= value <= hi:
+            raise argparse.ArgumentTypeError(f"{value}; allowed: an integer in [{lo}, {hi}]")
+        return value
+
+    return parse
+
+
+def _cpu_list(text: str) -> tuple[int, ...]:
+    try:
+        cpus = tuple(sorted({int(p) for p in text.split(",") if p.strip()}))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r}; allowed: CPU numbers like 1 or 0,2") from None
+    if not cpus or min(cpus) < 0:
+        raise argparse.ArgumentTypeError(f"{text!r}; allowed: CPU numbers like 1 or 0,2")
+    return cpus
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="valter-emulator",
@@ -133,6 +158,22 @@ def build_parser() -> argparse.ArgumentParser:
 
     clock = parser.add_argument_group("clock")
     clock.add_argument("--clock", choices=("wall", "lockstep"), default="wall")
+    clock.add_argument(
+        "--realtime-priority",
+        metavar="PRIO",
+        type=_bounded_int(0, 99),
+        default=0,
+        help="SCHED_FIFO priority 1-99 for the controller loop, as a real controller's "
+        "clock is hard real time (needs root, CAP_SYS_NICE or an rtprio limit; exit 1 if "
+        "refused); 0: the normal scheduler (default)",
+    )
+    clock.add_argument(
+        "--cpus",
+        metavar="N,...",
+        type=_cpu_list,
+        default=(),
+        help="CPUs the controller loop may run on, comma-separated (default: all)",
+    )
     clock.add_argument(
         "--lockstep-grace",
         metavar="S",
@@ -498,6 +539,7 @@ class Emulator:
                 due = self.wall.due(self.controller.cycle + 1)
                 if now >= due:
                     late = now - due
+                    self.session.started_late_s = late
                     if self.lateness.record(late):
                         self.session.emit("late_cycle", late_ms=round(1e3 * late, 3))
                         # This process did not run for over a cycle (a paused host): a real
@@ -804,12 +846,21 @@ def _zenoh_config(args: argparse.Namespace):
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    from valter.realtime import RealtimeError, apply
+
     args = parse_args(argv)
     try:
         emulator = build(args)
     except SetupError as exc:
         print(f"valter-emulator: {exc}", file=sys.stderr)
         return exc.exit_code
+    try:
+        # after Zenoh is open (its threads stay on the normal scheduler)
+        apply(args.realtime_priority, args.cpus)
+    except RealtimeError as exc:
+        emulator.close()
+        print(f"valter-emulator: {exc}", file=sys.stderr)
+        return EXIT_FAILURE
     return emulator.run()
 
 

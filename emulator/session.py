@@ -133,6 +133,8 @@ class ControllerSession:
         self.alter: AlterState | None = None
         self.counters = SessionCounters()
         self.events: list[dict[str, Any]] = []
+        #: how late (s) the process started the cycle being run (wall clock; 0 in lockstep)
+        self.started_late_s = 0.0
         self._ended: AlterState | None = None  # the last session, for replies in flight
         self._after_request: list[bytes] = []
         self._feedback_index = 0
@@ -276,6 +278,11 @@ class ControllerSession:
                 if external is MISSING:
                     alter.misses += 1
                     self.counters.misses += 1
+                    self.emit(
+                        "reply_missed",
+                        request=due,
+                        started_late_ms=round(1e3 * self.started_late_s, 3),
+                    )
         result = controller.step(external)  # type: ignore[arg-type]
         if result.events:
             self._on_events(result, now)

@@ -152,7 +152,7 @@ OPTIONS: dict[str, Option] = {
         5.0, _number(0.05, 60.0), "a number in [0.05, 60] s",
         "longest wait between reopen attempts (default 5)", "S",
     ),
-    # the loop thread's scheduling (gateway.realtime)
+    # the loop thread's scheduling (valter.realtime)
     "realtime_priority": Option(
         0, _number(0, 99, integer=True), "an integer in [0, 99]",
         "SCHED_FIFO priority of the loop thread and the stall monitor (1-99; needs root, "

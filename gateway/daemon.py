@@ -38,7 +38,6 @@ from typing import Any
 
 import serial
 
-from gateway import realtime
 from gateway.config import GatewayConfig
 from gateway.correction import Correction, Corrector, Measurement, tool_from_location
 from gateway.deadline import DeadlineTracker
@@ -55,6 +54,7 @@ from gateway.session import (
     Started,
 )
 from gateway.transport import SerialTransport
+from valter import realtime
 from valter.bus import BusMessage, CycleState, GatewayStatus
 from valter.protocol import AlterData, CycleRequest, Link, Status
 from valter.protocol.describe import message_fields
@@ -67,6 +67,10 @@ log = logging.getLogger("gateway")
 #: acknowledged (DDCMP ack_delay is 20 ms; a LOCATION_REPORT takes 32 ms at 19200 baud)
 LINGER_S = 0.25
 
+#: samples the reply path validates at most, newest first
+REPLY_PATH_CHECKS = 4
+#: how long one piece of the work after the replies may run before it yields (ns)
+SLICE_BUDGET_NS = 500_000
 #: the stall monitor's sleep between wake-ups, and the GIL switch interval (s)
 STALL_PERIOD_S = 0.0005
 SWITCH_INTERVAL_S = 0.0005
@@ -133,16 +137,20 @@ class Answered:
 @dataclass
 class SliceTimes:
     """Durations (ns) of the loop's work items after the replies: the longest is how long
-    a request arriving meanwhile could wait before it is read."""
+    a request arriving meanwhile could wait before it is read; the longest CPU time tells
+    whether that was work or the host not running the loop."""
 
     count: int = 0
     longest_ns: int = 0
     over_1ms: int = 0
+    longest_cpu_ns: int = 0
     longest_by_work: dict[str, int] = field(default_factory=dict)
 
-    def record(self, work: str, duration_ns: int) -> None:
+    def record(self, work: str, duration_ns: int, cpu_ns: int) -> None:
+        """One item: its name, wall and loop-thread CPU time (ns)."""
         self.count += 1
         self.longest_ns = max(self.longest_ns, duration_ns)
+        self.longest_cpu_ns = max(self.longest_cpu_ns, cpu_ns)
         self.over_1ms += duration_ns > 1_000_000
         if duration_ns > self.longest_by_work.get(work, 0):
             self.longest_by_work[work] = duration_ns
@@ -151,6 +159,7 @@ class SliceTimes:
         return {
             "loop_slices": self.count,
             "loop_slice_max_ms": round(self.longest_ns / 1e6, 4),
+            "loop_slice_max_cpu_ms": round(self.longest_cpu_ns / 1e6, 4),
             "loop_slices_over_1ms": self.over_1ms,
             "loop_slice_max_ms_by_work": {
                 k: round(v / 1e6, 4) for k, v in sorted(self.longest_by_work.items())
@@ -219,7 +228,7 @@ class Gateway:
         self._work: deque = deque()
         self._working = False
         self.slices = SliceTimes()
-        self._checked: list[tuple[BusMessage, str]] = []  # message and the gate's verdict
+        self._checked: deque[tuple[BusMessage, str]] = deque()  # message, gate's verdict
 
     # --- life cycle ------------------------------------------------------------------
     async def run(self) -> int:
@@ -473,12 +482,14 @@ class Gateway:
             )
         )
         self._unprepared.append((request.cycle, joints))
-        self._later(self._prepare_next, self._account, self._drain_samples, self._collect_garbage)
+        self._later(self._prepare_next, self._account, self._drain_some, self._collect_garbage)
 
     def _later(self, *work) -> None:
         """Queue ``work`` to run after every request of this read is answered, one item per
         loop iteration so that a request arriving meanwhile waits for one item at most
-        (``loop_slice`` in the summary: how long the longest took)."""
+        (``loop_slice`` in the summary: how long the longest took). An item that returns
+        True has more to do (it stopped after :data:`SLICE_BUDGET_NS`) and goes to the
+        back of the queue."""
         for item in work:
             if item not in self._work:
                 self._work.append(item)
@@ -487,18 +498,23 @@ class Gateway:
             self._loop.call_soon(self._work_one)
 
     def _work_one(self) -> None:
-        t0 = time.monotonic_ns()
+        t0, c0 = time.monotonic_ns(), time.thread_time_ns()
         work = self._work.popleft()
-        work()
-        self.slices.record(work.__name__, time.monotonic_ns() - t0)
+        if work() and work not in self._work:
+            self._work.append(work)  # more of it after the others
+        self.slices.record(work.__name__, time.monotonic_ns() - t0, time.thread_time_ns() - c0)
         if self._work:
             self._loop.call_soon(self._work_one)
         else:
             self._working = False
 
-    def _account(self) -> None:
+    def _account(self) -> bool:
+        end = time.monotonic_ns() + SLICE_BUDGET_NS
         while self._answered:
             self._after_reply(self._answered.popleft())
+            if time.monotonic_ns() > end:
+                break
+        return bool(self._answered)
 
     def _prepare_next(self) -> None:
         """The redundancy term and the linearisation for the cycle after each reply not
@@ -672,36 +688,68 @@ class Gateway:
             self._loop.call_later(SAMPLE_WAIT_POLL_S, self._wait_tick)
 
     def _check_newest(self) -> None:
-        """Validate queued samples newest first until one is valid (wall clock)."""
-        while self._inbox:
+        """Validate queued samples newest first until one is valid, at most
+        :data:`REPLY_PATH_CHECKS` of them (wall clock; a probe that has lost the surface
+        must not make the reply wait for its whole backlog: the rest are checked after
+        the reply, and the gate's latest valid sample still counts if it is fresh)."""
+        for _ in range(REPLY_PATH_CHECKS):
+            if not self._inbox:
+                return
             message = self._inbox.pop()
             m = self.gate.offer(message)
             self._checked.append((message, self.gate.verdict(m)))
             if m is not None:
                 return
 
-    def _drain_samples(self) -> None:
-        """Validate and record every queued sample, oldest first; answer a lockstep
-        request whose sample has arrived."""
-        checked, self._checked = self._checked, []
-        while self._inbox:
-            message = self._inbox.popleft()
-            checked.append((message, self.gate.verdict(self.gate.offer(message))))
-        if self.recorder is not None:
-            for message, verdict in checked:
+    def _drain_samples(self, budget_ns: int | None = None) -> bool:
+        """Validate and record the queued samples, oldest first (those the reply path
+        checked first), for at most ``budget_ns`` (None: all); answer a lockstep request
+        whose sample has arrived. True if samples remain."""
+        end = None if budget_ns is None else time.monotonic_ns() + budget_ns
+        checked, inbox, gate, recorder = self._checked, self._inbox, self.gate, self.recorder
+        while checked or inbox:
+            if checked:
+                message, verdict = checked.popleft()
+            else:
+                message = inbox.popleft()
+                verdict = gate.verdict(gate.offer(message))
+            if recorder is not None:
                 self._record_sample(message, verdict)
+            if end is not None and time.monotonic_ns() > end:
+                break
         pending = self._pending
-        if pending is None:
-            return
-        m = self.gate.for_cycle(pending[0].cycle)
-        if m is not None:
-            self._pending = None
-            if self._pending_timer is not None:
-                self._pending_timer.cancel()
-            self._answer(pending[0], pending[1], m, ())
-            self._flush()
+        if pending is not None:
+            m = self.gate.for_cycle(pending[0].cycle)
+            if m is not None:
+                self._pending = None
+                if self._pending_timer is not None:
+                    self._pending_timer.cancel()
+                self._answer(pending[0], pending[1], m, ())
+                self._flush()
+        return bool(checked or inbox)
+
+    def _drain_some(self) -> bool:
+        """:meth:`_drain_samples` as loop work: one slice's worth, True if more remain."""
+        return self._drain_samples(SLICE_BUDGET_NS)
 
     def _record_sample(self, message: BusMessage, verdict: str) -> None:
+        if verdict == "accepted":
+            # The gate parsed this payload against its schema (finite numbers only), so
+            # its bytes are the JSON to record: no second parse and encode.
+            head = json.dumps(
+                {
+                    "key": message.key,
+                    "received_mono_ns": message.received_mono_ns,
+                    "received_wall_ns": message.received_wall_ns,
+                    "verdict": verdict,
+                }
+            ).encode()
+            self.recorder.write_json(
+                "/sensor",
+                head[:-1] + b', "payload": ' + message.data + b"}",
+                log_time_ns=message.received_wall_ns,
+            )
+            return
         try:
             payload: Any = json.loads(message.data)
         except ValueError:

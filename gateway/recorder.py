@@ -122,6 +122,10 @@ class GatewayRecorder:
     ) -> None:
         self.recorder.write(topic, obj, log_time_ns=log_time_ns)
 
+    def write_json(self, topic: str, data: bytes, log_time_ns: int | None = None) -> None:
+        """Record pre-encoded JSON (see :meth:`valter.recording.Recorder.write_json`)."""
+        self.recorder.write_json(topic, data, log_time_ns=log_time_ns)
+
     def flush_if_due(self) -> bool:
         """Close the chunk if it holds messages older than the flush interval (0.5 s)."""
         return self.recorder.flush_if_due()

@@ -249,6 +249,8 @@ def test_bad_usage_exits_2_with_a_message(tmp_path):
         ["--pty", "--execute", "x"],
         ["--pty", "--tool", "1,2,3"],
         ["--pty", "--no-truth", "--program", str(tmp_path / "missing.v2")],
+        ["--pty", "--no-truth", "--realtime-priority", "100"],
+        ["--pty", "--no-truth", "--cpus", "x"],
     ]
     for args in cases:
         done = subprocess.run([*EMULATOR, *args], capture_output=True, text=True, timeout=20)
@@ -262,6 +264,16 @@ def test_bad_usage_exits_2_with_a_message(tmp_path):
         timeout=20,
     )
     assert done.returncode == 2 and "line 2" in done.stderr
+
+
+def test_refused_scheduling_exits_1_naming_the_cpu():
+    done = subprocess.run(
+        [*EMULATOR, "--pty", "--no-truth", "--cpus", "4095"],
+        capture_output=True,
+        text=True,
+        timeout=20,
+    )
+    assert done.returncode == 1 and "CPU 4095 is not available" in done.stderr
 
 
 def test_help_documents_clocks_faults_and_exit_codes():

@@ -99,3 +99,16 @@ def test_unwritable_recording_is_a_runtime_failure_exit_1(tmp_path):
         capture_output=True, text=True, timeout=60,
     )  # fmt: skip
     assert run.returncode == 1 and "run.mcap" in run.stderr
+
+
+def test_refused_scheduling_is_a_runtime_failure_exit_1():
+    from valter.bus import free_port
+
+    run = subprocess.run(
+        [
+            sys.executable, "-m", "gateway.cli", "--port", "/dev/null", "--cpus", "4095",
+            "--listen", f"tcp/127.0.0.1:{free_port()}",
+        ],
+        capture_output=True, text=True, timeout=60,
+    )  # fmt: skip
+    assert run.returncode == 1 and "CPU 4095 is not available" in run.stderr

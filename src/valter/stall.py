@@ -13,7 +13,13 @@ holding it in pure Python is made to release it every ``sys.getswitchinterval()`
 (5 ms), so such waits stay below the threshold; a C call that keeps the GIL for a long
 time (e.g. ``list.sort`` of a huge list) is reported as a stall, which is right for a
 gateway whose loop runs in the same interpreter: it was delayed just the same. The
-threshold must stay well above the switch interval plus the sleep period.
+threshold must stay well above the switch interval plus the sleep period; a process that
+lowers the switch interval can use a lower threshold (valter-gateway: 0.5 ms interval,
+0.5 ms period, 2.5 ms threshold).
+
+A thread sees the gaps of the CPU it runs on: a hypervisor that deschedules one vCPU of
+several stalls only the threads on it, so a caller that needs its own thread's gaps also
+compares that thread's CPU time with the wall time (gateway.deadline does).
 
 Times are ``time.monotonic_ns()`` values (CLOCK_MONOTONIC, shared by all processes on the
 host, so other processes' readings can be compared with them).

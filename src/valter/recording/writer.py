@@ -119,6 +119,17 @@ class Recorder:
         data = (
             obj.encode() if isinstance(obj, Payload) else json.dumps(obj, allow_nan=False).encode()
         )
+        self.write_json(topic, data, log_time_ns, publish_time_ns)
+
+    def write_json(
+        self,
+        topic: str,
+        data: bytes,
+        log_time_ns: int | None = None,
+        publish_time_ns: int | None = None,
+    ) -> None:
+        """Record ``data``, already a UTF-8 JSON object matching the topic's schema (the
+        caller vouches for it: nothing is parsed), on ``topic``; times as :meth:`write`."""
         log_time = time.time_ns() if log_time_ns is None else log_time_ns
         with self._lock:
             if self._closed:

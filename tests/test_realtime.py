@@ -1,11 +1,11 @@
-"""Real-time scheduling of the loop thread: SCHED_FIFO and CPU affinity, or a clear refusal."""
+"""Real-time scheduling of a thread: SCHED_FIFO and CPU affinity, or a clear refusal."""
 
 from __future__ import annotations
 
 import os
 import threading
 
-from gateway.realtime import RealtimeError, apply, describe
+from valter.realtime import RealtimeError, apply, describe
 
 
 def _in_a_thread(fn):

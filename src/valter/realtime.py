@@ -1,15 +1,15 @@
-"""Real-time scheduling of the gateway's loop thread (Linux): SCHED_FIFO and CPU affinity.
+"""Real-time scheduling of the calling thread (Linux): SCHED_FIFO and CPU affinity.
 
-On a shared host the reply's tail latency is set by the scheduler, not by the code: a
-normal (CFS) thread that wakes for a request can wait behind the emulator, the sensor
-plugins or anything else runnable. ``realtime_priority`` puts the calling thread under
-SCHED_FIFO, which preempts every normal thread; ``cpus`` restricts it to some CPUs (e.g.
-one kept free of other work, as ``isolcpus`` setups do for ros2_control and KUKA RSI
-drivers). Both apply to the calling thread only, and threads it starts afterwards inherit
-them (glibc's default): the daemon applies them after opening Zenoh, whose own threads
-stay normal, and before starting the stall monitor, which must compete on the same terms
-as the loop it watches.
-"""
+On a shared host the tail latency of a cyclic loop is set by the scheduler, not by the
+code: a normal (CFS) thread that wakes for a cycle can wait behind anything else
+runnable. ``priority`` puts the calling thread under SCHED_FIFO, which preempts every
+normal thread; ``cpus`` restricts it to some CPUs (e.g. one kept free of other work, as
+``isolcpus`` setups do for ros2_control and KUKA RSI drivers). Both apply to the calling
+thread only, and threads it starts afterwards inherit them (glibc's default). Used by
+valter-gateway (its loop thread; after opening Zenoh, whose threads stay normal, and
+before starting the stall monitor, which must compete on the same terms as the loop it
+watches) and by valter-emulator (its controller loop, which a real controller runs on a
+hard real-time clock)."""
 
 from __future__ import annotations
 
