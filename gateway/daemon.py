@@ -31,6 +31,7 @@ import math
 import signal
 import sys
 import time
+from array import array
 from collections import deque
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -89,14 +90,15 @@ class RunStats:
 
     cycles: int = 0
     sessions: int = 0
-    standoff_errors: list[float] = field(default_factory=list)
-    settled_errors: list[float] = field(default_factory=list)
+    # arrays of doubles: the garbage collector does not traverse them (see deadline.py)
+    standoff_errors: array[float] = field(default_factory=lambda: array("d"))
+    settled_errors: array[float] = field(default_factory=lambda: array("d"))
 
     def summary(self, deadline: DeadlineTracker, gate: SampleGate, stalls: int) -> dict[str, Any]:
-        def rms(v: list[float]) -> float | None:
+        def rms(v: array[float]) -> float | None:
             return round(math.sqrt(sum(x * x for x in v) / len(v)), 4) if v else None
 
-        def peak(v: list[float]) -> float | None:
+        def peak(v: array[float]) -> float | None:
             return round(max(abs(x) for x in v), 4) if v else None
 
         return {
@@ -305,7 +307,7 @@ class Gateway:
                     self._loop, self.config.port, self.config.baud, self._on_data, self._on_lost
                 )
                 break
-            except (serial.SerialException, OSError, ValueError) as exc:
+            except (serial.SerialException, OSError, ValueError, NotImplementedError) as exc:
                 if str(exc) != last_error:
                     last_error = str(exc)
                     self._event("port", f"cannot open {self.config.port}: {exc}", logging.WARNING)

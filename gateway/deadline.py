@@ -22,7 +22,9 @@ applies):
 
 from __future__ import annotations
 
+from array import array
 from collections import deque
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -50,8 +52,10 @@ class DeadlineTracker:
     stall_monitor: object | None = None
     wall_clock: bool = True
     grid_tolerance_s: float = 0.005
-    latencies_ms: list[float] = field(default_factory=list)
-    cpu_ms: list[float] = field(default_factory=list)
+    # arrays of doubles, not lists of floats: the garbage collector does not traverse them
+    # (a full collection over 150,000 list items takes ~1 ms on the loop)
+    latencies_ms: array[float] = field(default_factory=lambda: array("d"))
+    cpu_ms: array[float] = field(default_factory=lambda: array("d"))
     misses: dict[str, int] = field(default_factory=lambda: dict.fromkeys(MISS_CLASSES, 0))
     off_grid: int = 0
     _in_time: deque[tuple[int, bool]] = field(default_factory=lambda: deque(maxlen=16))
@@ -126,7 +130,7 @@ class DeadlineTracker:
         }
 
 
-def latency_summary(latencies_ms: list[float]) -> dict[str, float | None]:
+def latency_summary(latencies_ms: Sequence[float]) -> dict[str, float | None]:
     """p50, p99, p99.9 and max of ``latencies_ms`` (ms), None when empty."""
     keys = ("latency_p50_ms", "latency_p99_ms", "latency_p999_ms", "latency_max_ms")
     if not latencies_ms:
