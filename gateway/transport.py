@@ -1,7 +1,8 @@
 """The serial line on the asyncio loop: non-blocking, no thread of ours touches the port.
 
 :class:`SerialTransport` opens the port with ``serial.serial_for_url(port, baudrate,
-timeout=0)`` (non-blocking reads) and ``write_timeout=0`` (non-blocking writes), then:
+timeout=0)`` (non-blocking reads) and, except for ``rfc2217://`` (whose client refuses
+it), ``write_timeout=0`` (non-blocking writes), then:
 
 - devices, ptys and ``socket://`` (pyserial's socket handler sets its socket
   non-blocking and exposes ``fileno()``): ``loop.add_reader(fd)``, so bytes are read the
@@ -48,7 +49,10 @@ class SerialTransport:
         self._closed = False
         self._poll: asyncio.TimerHandle | None = None
         self._poll_s = poll_s
-        self.serial = serial.serial_for_url(port, baudrate=baud, timeout=0, write_timeout=0)
+        # pyserial's rfc2217 client refuses write_timeout; its writes go to a TCP socket
+        # through pyserial's own lock and return at once for reply-sized data.
+        options = {} if port.startswith("rfc2217://") else {"write_timeout": 0}
+        self.serial = serial.serial_for_url(port, baudrate=baud, timeout=0, **options)
         self.fd: int | None = None
         if not port.startswith("rfc2217://"):
             try:

@@ -1,5 +1,7 @@
-"""The transport over ``socket://`` (a terminal server's TCP port): the gateway process
-against a controller on a TCP socket this test listens on, driven by the shared Link."""
+"""The transport over a terminal server: ``socket://`` (raw TCP; the gateway process
+against a controller on a TCP socket this test listens on) and ``rfc2217://`` (telnet
+with RFC 2217 port control, pyserial's server bridging to a pty), driven by the shared
+Link."""
 
 from __future__ import annotations
 
@@ -89,3 +91,116 @@ def test_socket_url_carries_the_session_and_reconnects():
     assert gateway.returncode == 0
     summary = json.loads(out.splitlines()[-1])
     assert summary["cycles"] == 20 and summary["sessions"] >= 1
+
+
+class _Rfc2217Server:
+    """A terminal server speaking RFC 2217 (pyserial's ``PortManager``, as its
+    rfc2217_server example uses it) for one TCP client, bridged to the serial port at
+    ``url`` (a ``socket://`` here: a pty refuses the modem-line ioctls PortManager makes)."""
+
+    def __init__(self, url: str) -> None:
+        import threading
+
+        import serial
+        import serial.rfc2217
+
+        self.serial = serial.serial_for_url(url, do_not_open=True)
+        self.serial.timeout = 0.05
+        self.serial.open()
+        self.listener = socket.create_server(("127.0.0.1", 0))
+        self.port = self.listener.getsockname()[1]
+        self.conn: socket.socket | None = None
+        self._pump: threading.Thread | None = None
+        self.alive = True
+        self._rfc2217 = serial.rfc2217
+        self._thread = threading.Thread(target=self._serve, daemon=True)
+        self._thread.start()
+
+    def write(self, data: bytes) -> None:  # PortManager sends its telnet answers here
+        if self.conn is not None:
+            self.conn.sendall(data)
+
+    def _serve(self) -> None:
+        import contextlib
+        import threading
+
+        import serial
+
+        self.listener.settimeout(30)
+        self.conn, _ = self.listener.accept()
+        manager = self._rfc2217.PortManager(self.serial, self)
+
+        def to_client() -> None:
+            with contextlib.suppress(OSError, serial.SerialException):  # closed at the end
+                while self.alive:
+                    data = self.serial.read(self.serial.in_waiting or 1)
+                    if data and self.alive:
+                        self.conn.sendall(b"".join(manager.escape(data)))
+
+        self._pump = threading.Thread(target=to_client, daemon=True)
+        self._pump.start()
+        with contextlib.suppress(OSError, serial.SerialException):
+            while self.alive:
+                data = self.conn.recv(1024)
+                if not data:
+                    break
+                self.serial.write(b"".join(manager.filter(data)))
+
+    def close(self) -> None:
+        self.alive = False
+        for closing in (self.conn, self.listener):
+            if closing is not None:
+                closing.close()
+        for thread in (self._pump, self._thread):
+            if thread is not None:
+                thread.join(timeout=5)  # each stops within the line's 0.05 s read timeout
+        self.serial.close()
+
+
+def test_rfc2217_url_carries_the_session():
+    """``rfc2217://`` (a terminal server exporting the controller's serial line): pyserial's
+    client runs the telnet protocol on its own thread and the transport polls it."""
+    line_port = free_port()
+    line = socket.create_server(("127.0.0.1", line_port))
+    server = _Rfc2217Server(f"socket://127.0.0.1:{line_port}")
+    line.settimeout(20)
+    conn, _ = line.accept()
+    gateway = subprocess.Popen(
+        [
+            sys.executable, "-m", "gateway.cli", "--port", f"rfc2217://127.0.0.1:{server.port}",
+            "--listen", f"tcp/127.0.0.1:{free_port()}", "--json-summary",
+        ],
+        stdout=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    try:
+        link = Link(rep_timeout=0.1)
+        link.start(time.monotonic())
+        end = time.monotonic() + 20
+        while not any(isinstance(e, LinkUp) for e in _pump(conn, link, 0.05)):
+            assert time.monotonic() < end, "no link start-up over rfc2217://"
+        now = time.monotonic()
+        link.send(AlterStart(AlterMode.CUMULATIVE).encode(), now)
+        joints = (0.0, 45.0, -180.0, 0.0, 45.0, 0.0)
+        link.send(LocationReport(0, 500, 0, 300, 0, 90, 0, joints).encode(), now)
+        echoes: list[int] = []
+        for cycle in range(1, 11):
+            link.send(CycleRequest(cycle, joints=joints[:2]).encode(), time.monotonic())
+            end = time.monotonic() + 2
+            while len(echoes) < cycle and time.monotonic() < end:
+                for e in _pump(conn, link, 0.01):
+                    if isinstance(e, MessageReceived):
+                        msg = decode(e.payload)
+                        if isinstance(msg, AlterData):
+                            echoes.append(msg.cycle)
+        assert echoes == list(range(1, 11))
+        gateway.send_signal(signal.SIGTERM)
+        out, _ = gateway.communicate(timeout=20)
+    finally:
+        if gateway.poll() is None:
+            gateway.kill()
+            gateway.wait()
+        server.close()
+        conn.close()
+        line.close()
+    assert gateway.returncode == 0
+    assert json.loads(out.splitlines()[-1])["cycles"] == 10
