@@ -200,13 +200,24 @@ def _emulator_view(log) -> dict:
     }
 
 
+def steady_sample(seq: int) -> bytes:
+    """An encoded ultrasound sample of robot ``puma``, probe ``ultrasound0``: 20.5 mm
+    standoff, 0.1 deg tilt, stamped now (the benchmarks' steady sensor)."""
+    from valter.sensors.schemas import UltrasoundSample
+
+    return UltrasoundSample(
+        robot="puma", id="ultrasound0", seq=seq, stamp_ns=time.time_ns(),
+        mono_ns=time.monotonic_ns(), cycle=None, echo=True, standoff_mm=20.5, tof_us=27.7,
+        amplitude=1.0, tilt_deg=(0.1, -0.1), incidence_deg=0.14, sound_speed_m_s=1480.0,
+    ).encode()  # fmt: skip
+
+
 def _publish_samples(port: int) -> None:
     """Publish ultrasound samples at 1 kHz on loopback ``port`` until SIGTERM (this runs
     in its own process, :data:`PUBLISHER`, so it shares no GIL with the controller)."""
     import signal
 
     from valter.bus import loopback_config, open_session, sensor_key
-    from valter.sensors.schemas import UltrasoundSample
 
     stopping: list[int] = []
     signal.signal(signal.SIGTERM, lambda *_: stopping.append(1))
@@ -215,13 +226,7 @@ def _publish_samples(port: int) -> None:
     seq, next_t = 0, time.monotonic()
     while not stopping:
         seq += 1
-        sample = UltrasoundSample(
-            robot="puma", id="ultrasound0", seq=seq, stamp_ns=time.time_ns(),
-            mono_ns=time.monotonic_ns(), cycle=None, echo=True, standoff_mm=20.5,
-            tof_us=27.7, amplitude=1.0, tilt_deg=(0.1, -0.1), incidence_deg=0.14,
-            sound_speed_m_s=1480.0,
-        )  # fmt: skip
-        pub.put(sample.encode())
+        pub.put(steady_sample(seq))
         next_t += 0.001
         time.sleep(max(0.0, next_t - time.monotonic()))
     session.close()

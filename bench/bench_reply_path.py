@@ -22,6 +22,8 @@ import time
 
 import numpy as np
 
+from bench.bench_gateway import steady_sample
+
 TITLE = "Gateway reply path (in-process)"
 
 
@@ -45,7 +47,6 @@ def _harness(cycle_us: int):
     from valter.kinematics import ArmConfig, Puma560
     from valter.paths import Cylinder, circles_program
     from valter.protocol import AlterMode, AlterStart, CycleRequest, Link, LocationReport
-    from valter.sensors.schemas import UltrasoundSample
 
     program = circles_program(Cylinder())
     loc = program.points[5]
@@ -86,13 +87,8 @@ def _harness(cycle_us: int):
     def sample() -> BusMessage:
         nonlocal seq
         seq += 1
-        s = UltrasoundSample(
-            robot="puma", id="ultrasound0", seq=seq, stamp_ns=time.time_ns(),
-            mono_ns=time.monotonic_ns(), cycle=None, echo=True, standoff_mm=20.5,
-            tof_us=27.7, amplitude=1.0, tilt_deg=(0.1, -0.1), incidence_deg=0.14,
-            sound_speed_m_s=1480.0,
-        )  # fmt: skip
-        return BusMessage(key, s.encode(), time.monotonic_ns(), time.time_ns(), None, None)
+        data = steady_sample(seq)
+        return BusMessage(key, data, time.monotonic_ns(), time.time_ns(), None, None)
 
     after: list[int] = []
 

@@ -147,8 +147,8 @@ class Prepared:
     ``joints_deg``: per WORLD component (mm, deg) the change of offset per mm of standoff
     error and per deg of tilt u and v (``gain``), the roll's change (``roll``), the error in
     the mode's frame per measured unit (``error``), and the mode's rotation ``nominal``
-    (rows of R, TOOL modes; None in WORLD). Plain tuples: the reply path reads them
-    with Python arithmetic, no numpy call."""
+    and its transpose ``nominal_t`` (rows of R and R^T, TOOL modes; None in WORLD). Plain
+    tuples: the reply path reads them with Python arithmetic, no numpy call."""
 
     cycle: int
     joints_deg: tuple[float, ...]
@@ -157,6 +157,7 @@ class Prepared:
     roll_deg: float
     error: tuple[tuple[float, float, float], ...]
     nominal: tuple[tuple[float, float, float], ...] | None
+    nominal_t: tuple[tuple[float, float, float], ...] | None
 
 
 #: WORLD twist (m, rad) -> ALTER units (mm, deg)
@@ -253,11 +254,12 @@ class Corrector:
         if self.start.world:
             error[:3, 0] = rotation @ b
             error[3:, 1], error[3:, 2] = rotation @ u, rotation @ v
-            nominal = None
+            nominal = nominal_t = None
         else:
             error[:3, 0] = b
             error[3:, 1], error[3:, 2] = u, v
-            nominal = _rows(rotation @ self._exp3(-applied))
+            rows = rotation @ self._exp3(-applied)
+            nominal, nominal_t = _rows(rows), _rows(rows.T)
         self.prepared = Prepared(
             cycle & 0xFFFF,
             tuple(float(a) for a in joints_deg),
@@ -266,6 +268,7 @@ class Corrector:
             roll_deg,
             _rows(error),
             nominal,
+            nominal_t,
         )
         return self.prepared
 
@@ -294,7 +297,7 @@ class Corrector:
             error = tuple(a * e_s + b * t_u + c * t_v for a, b, c in prep.error)
             wanted = [
                 round(x * s)
-                for x, s in zip(_to_mode(world, prep.nominal), self._scale, strict=True)
+                for x, s in zip(_to_mode(world, prep.nominal_t), self._scale, strict=True)
             ]
             total, clamped_step, clamped_total = [], False, False
             for before, want, limit, cap in zip(
@@ -327,25 +330,22 @@ class Corrector:
         return self._phi
 
 
-def _to_mode(world: list[float], nominal) -> list[float]:
-    """A WORLD offset (mm, deg) in the mode's axes: TOOL is the nominal tool frame of the
-    cycle, so p' = p + R d and R' = R exp(r) give d = R^T d_w, r = R^T r_w."""
-    if nominal is None:
-        return world
-    (a, b, c), (d, e, f), (g, h, i) = nominal
-    x, y, z, rx, ry, rz = world
-    return [
-        a * x + d * y + g * z, b * x + e * y + h * z, c * x + f * y + i * z,
-        a * rx + d * ry + g * rz, b * rx + e * ry + h * rz, c * rx + f * ry + i * rz,
-    ]  # fmt: skip
+def _to_mode(world: list[float], nominal_t) -> list[float]:
+    """A WORLD offset (mm, deg) in the mode's axes (``nominal_t``: rows of R^T, or None in
+    WORLD): TOOL is the nominal tool frame of the cycle, so p' = p + R d and
+    R' = R exp(r) give d = R^T d_w, r = R^T r_w."""
+    return world if nominal_t is None else _rotate(nominal_t, world)
 
 
 def _from_mode(offset: list[float], nominal) -> list[float]:
     """The inverse of :func:`_to_mode`: d_w = R d, r_w = R r."""
-    if nominal is None:
-        return list(offset)
-    (a, b, c), (d, e, f), (g, h, i) = nominal
-    x, y, z, rx, ry, rz = offset
+    return list(offset) if nominal is None else _rotate(nominal, offset)
+
+
+def _rotate(rows, v: list[float]) -> list[float]:
+    """The 3 x 3 matrix ``rows`` applied to both halves of the six-vector ``v``."""
+    (a, b, c), (d, e, f), (g, h, i) = rows
+    x, y, z, rx, ry, rz = v
     return [
         a * x + b * y + c * z, d * x + e * y + f * z, g * x + h * y + i * z,
         a * rx + b * ry + c * rz, d * rx + e * ry + f * rz, g * rx + h * ry + i * rz,

@@ -59,7 +59,7 @@ class SerialTransport:
                 self.fd = self.serial.fileno()
             except (AttributeError, NotImplementedError, OSError, ValueError):
                 self.fd = None
-        #: the fd read directly (devices and ptys; a socket:// port is read through pyserial)
+        #: the fd read and written directly (devices and ptys; socket:// goes through pyserial)
         self._raw_fd = self.fd if not port.startswith("socket://") else None
         if self.fd is not None:
             loop.add_reader(self.fd, self._readable)
@@ -86,7 +86,7 @@ class SerialTransport:
             return
         if data:
             self._on_data(data, now)
-        elif self.fd is not None and not self.port.startswith("socket://"):
+        elif self._raw_fd is not None:
             # readable with nothing to read: the other end hung up
             self._lost("hangup (readable with no data)")
 
@@ -114,8 +114,8 @@ class SerialTransport:
 
     def _write_now(self, data: bytes) -> None:
         try:
-            if self.fd is not None and not self.port.startswith("socket://"):
-                written = os.write(self.fd, data)
+            if self._raw_fd is not None:
+                written = os.write(self._raw_fd, data)
             else:
                 written = self.serial.write(data) or 0
         except (serial.SerialException, OSError) as exc:

@@ -44,6 +44,31 @@ def _pump(conn: socket.socket, link: Link, timeout: float = 0.02) -> list:
     return events
 
 
+def _ten_cycles(conn: socket.socket, rep_timeout: float, what: str) -> list[int]:
+    """Bring the link up over ``conn`` as the controller, start ALTER and send ten
+    requests; the cycles the gateway's ALTER_DATA echoed, in order."""
+    link = Link(rep_timeout=rep_timeout)
+    link.start(time.monotonic())
+    end = time.monotonic() + 20
+    while not any(isinstance(e, LinkUp) for e in _pump(conn, link, 0.05)):
+        assert time.monotonic() < end, f"no link start-up over {what}"
+    now = time.monotonic()
+    link.send(AlterStart(AlterMode.CUMULATIVE).encode(), now)
+    joints = (0.0, 45.0, -180.0, 0.0, 45.0, 0.0)
+    link.send(LocationReport(0, 500, 0, 300, 0, 90, 0, joints).encode(), now)
+    echoes: list[int] = []
+    for cycle in range(1, 11):
+        link.send(CycleRequest(cycle, joints=joints[:2]).encode(), time.monotonic())
+        end = time.monotonic() + 2
+        while len(echoes) < cycle and time.monotonic() < end:
+            for e in _pump(conn, link, 0.01):
+                if isinstance(e, MessageReceived):
+                    msg = decode(e.payload)
+                    if isinstance(msg, AlterData):
+                        echoes.append(msg.cycle)
+    return echoes
+
+
 def test_socket_url_carries_the_session_and_reconnects():
     port = free_port()
     server = socket.create_server(("127.0.0.1", port))
@@ -59,25 +84,7 @@ def test_socket_url_carries_the_session_and_reconnects():
         for attempt in range(2):  # the second time after the "terminal server" dropped us
             server.settimeout(20)
             conn, _ = server.accept()
-            link = Link(rep_timeout=0.056)
-            link.start(time.monotonic())
-            end = time.monotonic() + 10
-            while not any(isinstance(e, LinkUp) for e in _pump(conn, link, 0.05)):
-                assert time.monotonic() < end, "no link start-up over socket://"
-            now = time.monotonic()
-            link.send(AlterStart(AlterMode.CUMULATIVE).encode(), now)
-            joints = (0.0, 45.0, -180.0, 0.0, 45.0, 0.0)
-            link.send(LocationReport(0, 500, 0, 300, 0, 90, 0, joints).encode(), now)
-            echoes = []
-            for cycle in range(1, 11):
-                link.send(CycleRequest(cycle, joints=joints[:2]).encode(), time.monotonic())
-                end = time.monotonic() + 2
-                while len(echoes) < cycle and time.monotonic() < end:
-                    for e in _pump(conn, link, 0.01):
-                        if isinstance(e, MessageReceived):
-                            msg = decode(e.payload)
-                            if isinstance(msg, AlterData):
-                                echoes.append(msg.cycle)
+            echoes = _ten_cycles(conn, 0.056, "socket://")
             assert echoes == list(range(1, 11)), (attempt, echoes)
             if attempt == 0:
                 conn.close()  # the terminal server drops the TCP connection
@@ -173,25 +180,7 @@ def test_rfc2217_url_carries_the_session():
         stdout=subprocess.PIPE, text=True,
     )  # fmt: skip
     try:
-        link = Link(rep_timeout=0.1)
-        link.start(time.monotonic())
-        end = time.monotonic() + 20
-        while not any(isinstance(e, LinkUp) for e in _pump(conn, link, 0.05)):
-            assert time.monotonic() < end, "no link start-up over rfc2217://"
-        now = time.monotonic()
-        link.send(AlterStart(AlterMode.CUMULATIVE).encode(), now)
-        joints = (0.0, 45.0, -180.0, 0.0, 45.0, 0.0)
-        link.send(LocationReport(0, 500, 0, 300, 0, 90, 0, joints).encode(), now)
-        echoes: list[int] = []
-        for cycle in range(1, 11):
-            link.send(CycleRequest(cycle, joints=joints[:2]).encode(), time.monotonic())
-            end = time.monotonic() + 2
-            while len(echoes) < cycle and time.monotonic() < end:
-                for e in _pump(conn, link, 0.01):
-                    if isinstance(e, MessageReceived):
-                        msg = decode(e.payload)
-                        if isinstance(msg, AlterData):
-                            echoes.append(msg.cycle)
+        echoes = _ten_cycles(conn, 0.1, "rfc2217://")
         assert echoes == list(range(1, 11))
         gateway.send_signal(signal.SIGTERM)
         out, _ = gateway.communicate(timeout=20)
