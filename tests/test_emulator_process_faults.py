@@ -41,23 +41,29 @@ def lockstep(program, *extra: str) -> Emulator:
     )  # fmt: skip
 
 
-def test_corrupted_frames_are_naked_and_retransmitted(tmp_path):
-    program = write_program(tmp_path, text=LONG_PROGRAM)
-    emulator = lockstep(program, "--corrupt-rate", "0.15", "--fault-seed", "7")
+def session_survives(emulator: Emulator) -> tuple[dict, Host, list[int]]:
+    """Run the host's session to the end of the program under the emulator's faults and
+    check that it survived them: every request arrived once, in order, and ALTER ended
+    with the program. The emulator's summary, the host and the request cycles."""
     try:
         host = Host(emulator.info["serial"])
         assert run_session(emulator, host) == 0
     finally:
         emulator.stop()
-    summary = emulator.named("summary")[0]
+    cycles = [r.cycle for r in host.of(CycleRequest)]
+    assert cycles == list(range(cycles[0], cycles[0] + len(cycles)))
+    assert host.of(AlterEnd)[-1].reason is EndReason.PROGRAM
+    return emulator.named("summary")[0], host, cycles
+
+
+def test_corrupted_frames_are_naked_and_retransmitted(tmp_path):
+    program = write_program(tmp_path, text=LONG_PROGRAM)
+    emulator = lockstep(program, "--corrupt-rate", "0.15", "--fault-seed", "7")
+    summary, host, cycles = session_survives(emulator)
     assert summary["faults"]["corrupted"] >= 5
     assert summary["link"]["naks_received"] >= 1 and summary["link"]["retransmitted"] >= 1
     assert host.link.counters.naks_sent >= 1
-    # every request arrived once, in order, and the session ended normally
-    cycles = [r.cycle for r in host.of(CycleRequest)]
-    assert cycles == list(range(cycles[0], cycles[0] + len(cycles)))
     assert len(cycles) > 20
-    assert host.of(AlterEnd)[-1].reason is EndReason.PROGRAM
 
 
 def test_dropped_frames_are_recovered_by_rep(tmp_path):
@@ -75,17 +81,9 @@ def test_dropped_frames_are_recovered_by_rep(tmp_path):
         "--lockstep-grace",
         "0.3",
     )
-    try:
-        host = Host(emulator.info["serial"])
-        assert run_session(emulator, host) == 0
-    finally:
-        emulator.stop()
-    summary = emulator.named("summary")[0]
+    summary, _, _ = session_survives(emulator)
     assert summary["faults"]["dropped"] >= 1
     assert summary["link"]["reps_sent"] >= 1 and summary["link"]["retransmitted"] >= 1
-    cycles = [r.cycle for r in host.of(CycleRequest)]
-    assert cycles == list(range(cycles[0], cycles[0] + len(cycles)))
-    assert host.of(AlterEnd)[-1].reason is EndReason.PROGRAM
 
 
 def test_reopened_port_moves_the_link_and_the_link_restarts(tmp_path):
@@ -178,15 +176,7 @@ def test_delayed_frames_make_late_replies_and_the_session_survives(tmp_path):
         program, "--delay-rate", "0.1", "--delay-ms", "40", "--fault-seed", "2",
         "--timeout-cycles", "8", "--lockstep-grace", "0.2",
     )  # fmt: skip
-    try:
-        host = Host(emulator.info["serial"])
-        assert run_session(emulator, host) == 0
-    finally:
-        emulator.stop()
-    summary = emulator.named("summary")[0]
+    summary, _, _ = session_survives(emulator)
     assert summary["faults"]["delayed"] >= 1
     # a held request is answered after its cycle: a miss and a late reply each time
     assert summary["session"]["misses"] >= 1 and summary["session"]["late"] >= 1
-    cycles = [r.cycle for r in host.of(CycleRequest)]
-    assert cycles == list(range(cycles[0], cycles[0] + len(cycles)))  # nothing lost
-    assert host.of(AlterEnd)[-1].reason is EndReason.PROGRAM

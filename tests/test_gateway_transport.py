@@ -5,6 +5,7 @@ Link."""
 
 from __future__ import annotations
 
+import contextlib
 import json
 import select
 import signal
@@ -69,34 +70,48 @@ def _ten_cycles(conn: socket.socket, rep_timeout: float, what: str) -> list[int]
     return echoes
 
 
-def test_socket_url_carries_the_session_and_reconnects():
-    port = free_port()
-    server = socket.create_server(("127.0.0.1", port))
-    gateway = subprocess.Popen(
+@contextlib.contextmanager
+def _gateway(port: str, *extra: str):
+    """The gateway process on ``port`` (a pyserial URL), killed if the test ends before
+    :func:`_stopped` stopped it."""
+    proc = subprocess.Popen(
         [
-            sys.executable, "-m", "gateway.cli", "--port", f"socket://127.0.0.1:{port}",
-            "--listen", f"tcp/127.0.0.1:{free_port()}", "--json-summary",
-            "--reopen-max-s", "0.2",
+            sys.executable, "-m", "gateway.cli", "--port", port,
+            "--listen", f"tcp/127.0.0.1:{free_port()}", "--json-summary", *extra,
         ],
         stdout=subprocess.PIPE, text=True,
     )  # fmt: skip
     try:
-        for attempt in range(2):  # the second time after the "terminal server" dropped us
-            server.settimeout(20)
-            conn, _ = server.accept()
-            echoes = _ten_cycles(conn, 0.056, "socket://")
-            assert echoes == list(range(1, 11)), (attempt, echoes)
-            if attempt == 0:
-                conn.close()  # the terminal server drops the TCP connection
-        gateway.send_signal(signal.SIGTERM)
-        out, _ = gateway.communicate(timeout=20)
+        yield proc
     finally:
-        if gateway.poll() is None:
-            gateway.kill()
-            gateway.wait()
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+
+
+def _stopped(proc: subprocess.Popen) -> dict:
+    """SIGTERM the gateway; it exits 0 and prints its JSON summary, returned."""
+    proc.send_signal(signal.SIGTERM)
+    out, _ = proc.communicate(timeout=20)
+    assert proc.returncode == 0
+    return json.loads(out.splitlines()[-1])
+
+
+def test_socket_url_carries_the_session_and_reconnects():
+    port = free_port()
+    server = socket.create_server(("127.0.0.1", port))
+    try:
+        with _gateway(f"socket://127.0.0.1:{port}", "--reopen-max-s", "0.2") as gateway:
+            for attempt in range(2):  # the second time after the "terminal server" dropped us
+                server.settimeout(20)
+                conn, _ = server.accept()
+                echoes = _ten_cycles(conn, 0.056, "socket://")
+                assert echoes == list(range(1, 11)), (attempt, echoes)
+                if attempt == 0:
+                    conn.close()  # the terminal server drops the TCP connection
+            summary = _stopped(gateway)
+    finally:
         server.close()
-    assert gateway.returncode == 0
-    summary = json.loads(out.splitlines()[-1])
     assert summary["cycles"] == 20 and summary["sessions"] >= 1
 
 
@@ -172,24 +187,13 @@ def test_rfc2217_url_carries_the_session():
     server = _Rfc2217Server(f"socket://127.0.0.1:{line_port}")
     line.settimeout(20)
     conn, _ = line.accept()
-    gateway = subprocess.Popen(
-        [
-            sys.executable, "-m", "gateway.cli", "--port", f"rfc2217://127.0.0.1:{server.port}",
-            "--listen", f"tcp/127.0.0.1:{free_port()}", "--json-summary",
-        ],
-        stdout=subprocess.PIPE, text=True,
-    )  # fmt: skip
     try:
-        echoes = _ten_cycles(conn, 0.1, "rfc2217://")
-        assert echoes == list(range(1, 11))
-        gateway.send_signal(signal.SIGTERM)
-        out, _ = gateway.communicate(timeout=20)
+        with _gateway(f"rfc2217://127.0.0.1:{server.port}") as gateway:
+            echoes = _ten_cycles(conn, 0.1, "rfc2217://")
+            assert echoes == list(range(1, 11))
+            summary = _stopped(gateway)
     finally:
-        if gateway.poll() is None:
-            gateway.kill()
-            gateway.wait()
         server.close()
         conn.close()
         line.close()
-    assert gateway.returncode == 0
-    assert json.loads(out.splitlines()[-1])["cycles"] == 10
+    assert summary["cycles"] == 10
