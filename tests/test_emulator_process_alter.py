@@ -12,7 +12,6 @@ import numpy as np
 import pytest
 
 from tests.test_emulator_process_startup import (
-    ALTER_PROGRAM,
     B,
     Emulator,
     Host,
@@ -191,9 +190,8 @@ b 646.30 -150.05 657.45 90 0 0
 
 
 def test_an_arm_error_under_alter_sends_error_alter_end_and_report(tmp_path):
-    slow = ALTER_PROGRAM.format(mode=3).replace("    ALTON", "    SPEED 5 ALWAYS\n    ALTON")
     emulator = lockstep(
-        write_program(tmp_path, text=slow), "--step-limit-mm", "8", "--total-limit-mm", "655"
+        write_program(tmp_path, speed=5), "--step-limit-mm", "8", "--total-limit-mm", "655"
     )
     try:
         # 8 mm per cycle outwards along WORLD X: the tool leaves the PUMA's reach

@@ -21,17 +21,7 @@ from valter.protocol import (
     LocationReport,
 )
 
-LONG_PROGRAM = """\
-.PROGRAM t()
-    SPEED 20 ALWAYS
-    ALTON 3
-    MOVES b
-    ALTOFF
-.END
-.LOCATIONS
-b 646.30 -150.05 657.45 90 0 0
-.END
-"""
+SPEED = 20  # percent: a longer ALTER than the default speed's
 
 
 def lockstep(program, *extra: str) -> Emulator:
@@ -57,7 +47,7 @@ def session_survives(emulator: Emulator) -> tuple[dict, Host, list[int]]:
 
 
 def test_corrupted_frames_are_naked_and_retransmitted(tmp_path):
-    program = write_program(tmp_path, text=LONG_PROGRAM)
+    program = write_program(tmp_path, speed=SPEED)
     emulator = lockstep(program, "--corrupt-rate", "0.15", "--fault-seed", "7")
     summary, host, cycles = session_survives(emulator)
     assert summary["faults"]["corrupted"] >= 5
@@ -67,7 +57,7 @@ def test_corrupted_frames_are_naked_and_retransmitted(tmp_path):
 
 
 def test_dropped_frames_are_recovered_by_rep(tmp_path):
-    program = write_program(tmp_path, text=LONG_PROGRAM)
+    program = write_program(tmp_path, speed=SPEED)
     # a lost request costs up to five cycles of misses at 19200 baud until the REP timer
     # recovers it (spec TIM-9); a second loss during recovery costs more, so the tolerance
     # is raised
@@ -89,7 +79,7 @@ def test_dropped_frames_are_recovered_by_rep(tmp_path):
 
 def test_reopened_port_moves_the_link_and_the_link_restarts(tmp_path):
     link = tmp_path / "ttyVAL"
-    program = write_program(tmp_path, text=LONG_PROGRAM)
+    program = write_program(tmp_path, speed=SPEED)
     emulator = lockstep(program, "--pty-link", str(link), "--reopen-at", "12")
     try:
         first = os.path.realpath(link)
@@ -112,7 +102,7 @@ def test_reopened_port_moves_the_link_and_the_link_restarts(tmp_path):
 
 
 def test_estop_stops_the_arm_with_estop_and_ends_alter_as_abort(tmp_path):
-    program = write_program(tmp_path, text=LONG_PROGRAM)
+    program = write_program(tmp_path, speed=SPEED)
     emulator = lockstep(program, "--estop-at", "20")
     try:
         host = Host(emulator.info["serial"])
@@ -129,7 +119,7 @@ def test_estop_stops_the_arm_with_estop_and_ends_alter_as_abort(tmp_path):
 
 
 def test_mute_longer_than_the_timeout_stops_alter(tmp_path):
-    program = write_program(tmp_path, text=LONG_PROGRAM)
+    program = write_program(tmp_path, speed=SPEED)
     emulator = lockstep(
         program, "--mute-at", "20", "--mute-cycles", "6", "--lockstep-grace", "0.2",
         "--timeout-cycles", "3",
@@ -153,7 +143,7 @@ def test_mute_longer_than_the_timeout_stops_alter(tmp_path):
 
 
 def run_recorded(tmp_path) -> bytes:
-    program = write_program(tmp_path, text=LONG_PROGRAM)
+    program = write_program(tmp_path, speed=SPEED)
     emulator = lockstep(
         program, "--corrupt-rate", "0.05", "--duplicate-rate", "0.05", "--fault-seed", "3",
         "--lockstep-grace", "0.2", "--timeout-cycles", "30",
@@ -197,7 +187,7 @@ def test_two_lockstep_runs_say_the_same(tmp_path):
 
 
 def test_delayed_frames_make_late_replies_and_the_session_survives(tmp_path):
-    program = write_program(tmp_path, text=LONG_PROGRAM)
+    program = write_program(tmp_path, speed=SPEED)
     emulator = lockstep(
         program, "--delay-rate", "0.1", "--delay-ms", "40", "--fault-seed", "2",
         "--timeout-cycles", "8", "--lockstep-grace", "0.2",

@@ -39,7 +39,7 @@ READY = (596.303, -150.05, 657.446, 90.0, 0.0, 0.0)  # the tool point at READY_J
 
 ALTER_PROGRAM = """\
 .PROGRAM t()
-    ALTON {mode}
+{speed}    ALTON {mode}
     MOVES b
     ALTOFF
 .END
@@ -50,9 +50,19 @@ b 646.30 -150.05 657.45 90 0 0
 B = (646.30, -150.05, 657.45, 90.0, 0.0, 0.0)
 
 
-def write_program(tmp_path: Path, mode: int = 3, text: str | None = None) -> Path:
+def alter_program(mode: int = 3, speed: int | None = None) -> str:
+    """The program ``t``: ALTON ``mode``, one straight move to :data:`B`, ALTOFF; at
+    ``SPEED speed ALWAYS`` (percent) when given, a longer ALTER than the default speed's."""
+    return ALTER_PROGRAM.format(
+        mode=mode, speed="" if speed is None else f"    SPEED {speed} ALWAYS\n"
+    )
+
+
+def write_program(
+    tmp_path: Path, mode: int = 3, text: str | None = None, *, speed: int | None = None
+) -> Path:
     path = tmp_path / "t.v2"
-    path.write_text(text if text is not None else ALTER_PROGRAM.format(mode=mode))
+    path.write_text(text if text is not None else alter_program(mode, speed))
     return path
 
 

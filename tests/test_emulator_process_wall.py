@@ -16,18 +16,6 @@ from valter.protocol import (
     LocationReport,
 )
 
-SLOW_PROGRAM = """\
-.PROGRAM t()
-    SPEED 10 ALWAYS
-    ALTON 3
-    MOVES b
-    ALTOFF
-.END
-.LOCATIONS
-b 646.30 -150.05 657.45 90 0 0
-.END
-"""
-
 
 def query_time(host: Host) -> float:
     """Seconds from sending LOCATION_QUERY to the decoded LOCATION_REPORT."""
@@ -57,7 +45,7 @@ def test_pty_bytes_take_their_wire_time_unless_pacing_is_off():
 
 
 def test_wall_cycles_are_28_ms_apart_and_sigterm_ends_alter_with_abort(tmp_path):
-    program = write_program(tmp_path, text=SLOW_PROGRAM)
+    program = write_program(tmp_path, speed=10)
     emulator = Emulator(
         "--no-truth", "--baud", "38400", "--program", str(program), "--execute", "t"
     )

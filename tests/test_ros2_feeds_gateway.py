@@ -18,7 +18,7 @@ import time
 import numpy as np
 from rosbags.typesys import Stores, get_typestore
 
-from tests.test_emulator_process_startup import ALTER_PROGRAM, B, Emulator, write_program
+from tests.test_emulator_process_startup import B, Emulator, alter_program, write_program
 from tests.test_ros2_outsider import RANGE, BridgeProcess
 from valter.bus import Truth, free_port, loopback_config, open_session
 from valter.security import REASONS, init_keystore
@@ -26,7 +26,7 @@ from valter.security import REASONS, init_keystore
 STORE = get_typestore(Stores.ROS2_JAZZY)
 # a longer move than the shared program's, so that many cycles carry a correction
 FAR = (B[0] + 150.0, *B[1:])
-PROGRAM = ALTER_PROGRAM.format(mode=3).replace(
+PROGRAM = alter_program(3).replace(
     " ".join(f"{v:.2f}" for v in B[:3]), " ".join(f"{v:.2f}" for v in FAR[:3])
 )
 RANGE_M = 0.022
