@@ -13,9 +13,8 @@ from gateway.caps import clamp_to_caps
 from gateway.config import build_config
 from gateway.correction import Corrector, Measurement
 from gateway.linearize import tool_from_location
-from valter.kinematics import ArmConfig, Puma560
-from valter.paths import Cylinder, circles_program
-from valter.protocol import AlterMode, AlterStart, LocationReport
+from tests.program_pose import program_pose
+from valter.protocol import AlterMode, AlterStart
 
 STEP = (100, 100, 100, 250, 250, 250)  # 1 mm, 0.25 deg in wire counts
 CAP = (1000, 1000, 1000, 4500, 4500, 4500)  # 10 mm, 4.5 deg
@@ -118,14 +117,7 @@ def test_the_corrector_keeps_a_diagonal_offset_within_the_configured_cap():
     """From the docs alone: ``total_cap_mm = 10`` bounds the offset; at a via point where
     the probe's beam is diagonal in WORLD X-Y, a large standoff error drives the WORLD
     offset into the cap along that diagonal."""
-    program = circles_program(Cylinder())
-    loc = program.points[3]
-    q = Puma560(tool=program.tool, wrist_limits=False).ik(loc, ArmConfig.parse("FLIP"))
-
-    def wrap(a: float) -> float:
-        return ((a + 180.0) % 360.0) - 180.0
-
-    report = LocationReport(0, loc.x, loc.y, loc.z, wrap(loc.o), wrap(loc.a), wrap(loc.t), q)
+    report, q = program_pose(3)
     tool = tool_from_location(report, q)
     cfg = build_config({"redundancy": False, "total_cap_mm": 10.0})
     for mode in (AlterMode.WORLD, AlterMode.WORLD | AlterMode.CUMULATIVE):

@@ -12,22 +12,14 @@ from gateway.config import build_config
 from gateway.correction import Corrector, Measurement
 from gateway.linearize import beam_axes, tool_from_location
 from gateway.redundancy import roll_scale
-from valter.kinematics import ArmConfig, Puma560, load_puma560_model
-from valter.paths import Cylinder, circles_program
-from valter.protocol import AlterMode, AlterStart, LocationReport
-
-PROGRAM = circles_program(Cylinder())
-
-
-def _wrap(a: float) -> float:
-    return ((a + 180.0) % 360.0) - 180.0
+from tests.program_pose import PROGRAM, program_pose
+from valter.kinematics import load_puma560_model
+from valter.protocol import AlterMode, AlterStart
 
 
 @pytest.fixture(scope="module")
 def pose():
-    loc = PROGRAM.points[5]
-    q = Puma560(tool=PROGRAM.tool, wrist_limits=False).ik(loc, ArmConfig.parse("FLIP"))
-    report = LocationReport(0, loc.x, loc.y, loc.z, _wrap(loc.o), _wrap(loc.a), _wrap(loc.t), q)
+    report, q = program_pose(5)
     return q, tool_from_location(report, q)
 
 

@@ -16,6 +16,7 @@ from pathlib import Path
 
 import pytest
 
+from tests.program_pose import program_pose
 from valter.bus import (
     CycleState,
     LatestSubscriber,
@@ -28,8 +29,6 @@ from valter.bus import (
     status_key,
 )
 from valter.bus.payloads import UltrasoundSample
-from valter.kinematics import ArmConfig, Puma560
-from valter.paths import Cylinder, circles_program
 from valter.protocol import (
     AlterData,
     AlterEnd,
@@ -41,19 +40,12 @@ from valter.protocol import (
     ErrorCode,
     Link,
     LinkUp,
-    LocationReport,
     MessageReceived,
     decode,
 )
 from valter.recording import read_recording
 
-PROGRAM = circles_program(Cylinder())
-LOC = PROGRAM.points[5]
-Q = Puma560(tool=PROGRAM.tool, wrist_limits=False).ik(LOC, ArmConfig.parse("FLIP"))
-
-
-def _wrap(a: float) -> float:
-    return ((a + 180.0) % 360.0) - 180.0
+REPORT, Q = program_pose(5)
 
 
 class Controller:
@@ -112,10 +104,7 @@ class Controller:
 
     def start_alter(self, mode: int = 3) -> None:
         self.send(AlterStart(AlterMode(mode)))
-        loc = LOC
-        self.send(
-            LocationReport(0, loc.x, loc.y, loc.z, _wrap(loc.o), _wrap(loc.a), _wrap(loc.t), Q)
-        )
+        self.send(REPORT)
 
     def request(self, cycle: int, corrupt: bool = False, timeout: float = 2.0) -> AlterData:
         first = (2 * cycle) % 6

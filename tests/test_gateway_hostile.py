@@ -303,8 +303,8 @@ def test_a_session_that_starts_in_the_same_read_as_the_last_one_ends_is_answered
     """Back-to-back sessions (wt/conf at 4 ms): ALTER_END, ALTER_START and the
     LOCATION_REPORT of the next session in one write; the next session's requests are
     answered."""
-    from tests.test_gateway_daemon import LOC, Q, _wrap
-    from valter.protocol import AlterMode, AlterStart, LocationReport
+    from tests.test_gateway_daemon import REPORT
+    from valter.protocol import AlterMode, AlterStart
 
     controller, start, _zport, _record = rig
     gateway = start()
@@ -315,8 +315,7 @@ def test_a_session_that_starts_in_the_same_read_as_the_last_one_ends_is_answered
     link, now = controller.link, time.monotonic()
     link.send(AlterEnd(4, EndReason.PROGRAM).encode(), now)
     link.send(AlterStart(AlterMode(3)).encode(), now)
-    report = LocationReport(0, LOC.x, LOC.y, LOC.z, _wrap(LOC.o), _wrap(LOC.a), _wrap(LOC.t), Q)
-    link.send(report.encode(), now)
+    link.send(REPORT.encode(), now)
     controller._write(False)
     for cycle in range(5):
         assert controller.request(cycle).cycle == cycle

@@ -10,23 +10,15 @@ from gateway.config import build_config
 from gateway.correction import Measurement
 from gateway.feedback import JointFeedback
 from gateway.reply import ReplyPath
-from valter.kinematics import ArmConfig, Puma560
-from valter.paths import Cylinder, circles_program
-from valter.protocol import AlterMode, AlterStart, CycleRequest, LocationReport
+from tests.program_pose import program_pose
+from valter.protocol import AlterMode, AlterStart, CycleRequest
 
-PROGRAM = circles_program(Cylinder())
 FIRST = 5
-
-
-def _wrap(a: float) -> float:
-    return ((a + 180.0) % 360.0) - 180.0
 
 
 @pytest.fixture(scope="module")
 def session():
-    loc = PROGRAM.points[5]
-    q = Puma560(tool=PROGRAM.tool, wrist_limits=False).ik(loc, ArmConfig.parse("FLIP"))
-    report = LocationReport(0, loc.x, loc.y, loc.z, _wrap(loc.o), _wrap(loc.a), _wrap(loc.t), q)
+    report, q = program_pose(5)
     # two feedback joints per request, joints turning: the carry-forward matters
     requests = []
     for k in range(30):

@@ -13,23 +13,15 @@ import pytest
 from gateway.config import build_config
 from gateway.correction import Corrector, Measurement
 from gateway.linearize import tool_from_location
-from valter.kinematics import ArmConfig, Puma560
-from valter.paths import Cylinder, circles_program
-from valter.protocol import AlterMode, AlterStart, LocationReport
+from tests.program_pose import program_pose
+from valter.protocol import AlterMode, AlterStart
 
-PROGRAM = circles_program(Cylinder())
 FORBIDDEN = ("numpy", "pinocchio", "valter/estimation", "valter/generator", "scipy")
-
-
-def _wrap(a: float) -> float:
-    return ((a + 180.0) % 360.0) - 180.0
 
 
 @pytest.fixture(scope="module")
 def pose():
-    loc = PROGRAM.points[5]
-    q = Puma560(tool=PROGRAM.tool, wrist_limits=False).ik(loc, ArmConfig.parse("FLIP"))
-    report = LocationReport(0, loc.x, loc.y, loc.z, _wrap(loc.o), _wrap(loc.a), _wrap(loc.t), q)
+    report, q = program_pose(5)
     return list(q), tool_from_location(report, q)
 
 
