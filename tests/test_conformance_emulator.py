@@ -15,21 +15,11 @@ import warnings
 
 import pytest
 
+from tests.scheduling import realtime
 from valter.conformance.program import PROGRAM
 
 EMULATOR = [sys.executable, "-m", "emulator.cli"]
 VALTER = [sys.executable, "-m", "valter.cli"]
-
-
-def realtime(priority: int) -> list[str]:
-    """``--realtime-priority`` when this user may set SCHED_FIFO (root, or an rtprio limit):
-    on this shared 2-core machine a process on the normal scheduler can wait behind others'
-    work for tens of ms, which the device under test would then be judged for."""
-    import os
-    import resource
-
-    allowed = os.geteuid() == 0 or resource.getrlimit(resource.RLIMIT_RTPRIO)[0] >= priority
-    return ["--realtime-priority", str(priority)] if allowed else []
 
 
 def run_against_emulator(
