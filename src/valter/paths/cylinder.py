@@ -135,7 +135,38 @@ def _heights(cylinder: Cylinder, count: int) -> list[float]:
     return [cylinder.base[2] + pitch * (k + 0.5) for k in range(count)]
 
 
-def _program(
+def _scan_program(
+    name: str,
+    what: str,
+    cylinder: Cylinder,
+    standoff_mm: float,
+    reach_mm: float | None,
+    path: list[tuple[float, float]],
+    *,
+    speed: float,
+    alter_mode: int | None,
+    config: str,
+) -> ScanProgram:
+    """The program through the probe locations at each ``(T deg, z mm)`` of ``path``, O
+    balanced for ``config`` (:func:`balanced_o`); ``what`` opens its comment."""
+    tool = probe_tool(cylinder, standoff_mm, reach_mm)
+    o = balanced_o(cylinder, tool, standoff_mm, config)
+    phis = [o + 90.0 - t for t, _z in path]
+    points = [
+        probe_location(cylinder, standoff_mm, phi, z, o)
+        for phi, (_t, z) in zip(phis, path, strict=True)
+    ]
+    comment = (
+        f"{what}, around the cylinder at {cylinder.base} r {cylinder.radius:g} "
+        f"h {cylinder.height:g} mm"
+    )
+    text = _program_text(
+        name, comment, tool, points, speed=speed, alter_mode=alter_mode, config=config
+    )
+    return ScanProgram(name, text, tool, tuple(points), tuple(phis))
+
+
+def _program_text(
     name: str,
     comment: str,
     tool: Location,
@@ -144,7 +175,7 @@ def _program(
     speed: float,
     alter_mode: int | None,
     config: str,
-    approach_mm: float,
+    approach_mm: float = 50.0,
 ) -> str:
     names = [f"p{i}" for i in range(len(points))]
     body = [
@@ -204,25 +235,16 @@ def circles_program(
     joint 4 near 0, within its default limits).
     """
     _check(alter_mode, speed, {"rings": (rings, 1), "points_per_circle": (points_per_circle, 3)})
-    tool = probe_tool(cylinder, standoff_mm, reach_mm)
-    o = balanced_o(cylinder, tool, standoff_mm, config)
-    points: list[Location] = []
-    phis: list[float] = []
+    path: list[tuple[float, float]] = []
     step = 360.0 / points_per_circle
     for k, z in enumerate(_heights(cylinder, rings)):
         ts = [-180.0 + step * i for i in range(points_per_circle + 1)]
-        for t in ts if k % 2 == 0 else reversed(ts):
-            phis.append(o + 90.0 - t)
-            points.append(probe_location(cylinder, standoff_mm, o + 90.0 - t, z, o))
-    comment = (
-        f"{rings} circles, alternating, {points_per_circle} steps each, around the cylinder "
-        f"at {cylinder.base} r {cylinder.radius:g} h {cylinder.height:g} mm"
-    )
-    text = _program(
-        name, comment, tool, points, speed=speed, alter_mode=alter_mode, config=config,
-        approach_mm=50.0,
+        path += [(t, z) for t in (ts if k % 2 == 0 else reversed(ts))]
+    what = f"{rings} circles, alternating, {points_per_circle} steps each"
+    return _scan_program(
+        name, what, cylinder, standoff_mm, reach_mm, path, speed=speed, alter_mode=alter_mode,
+        config=config,
     )  # fmt: skip
-    return ScanProgram(name, text, tool, tuple(points), tuple(phis))
 
 
 def spiral_program(
@@ -244,24 +266,13 @@ def spiral_program(
     crossing of 180 becomes a backwards turn of 360 - 360/points_per_turn degrees.
     """
     _check(alter_mode, speed, {"turns": (turns, 1), "points_per_turn": (points_per_turn, 3)})
-    tool = probe_tool(cylinder, standoff_mm, reach_mm)
     heights = _heights(cylinder, turns + 1)
     bottom, top = heights[0], heights[-1]
     count = turns * points_per_turn
     step = 360.0 / points_per_turn
-    o = balanced_o(cylinder, tool, standoff_mm, config)
-    points, phis = [], []
-    for i in range(count + 1):
-        t = start_t_deg + step * i
-        z = bottom + (top - bottom) * i / count
-        phis.append(o + 90.0 - t)
-        points.append(probe_location(cylinder, standoff_mm, o + 90.0 - t, z, o))
-    comment = (
-        f"spiral, {turns} turns, {points_per_turn} steps per turn, around the cylinder "
-        f"at {cylinder.base} r {cylinder.radius:g} h {cylinder.height:g} mm"
-    )
-    text = _program(
-        name, comment, tool, points, speed=speed, alter_mode=alter_mode, config=config,
-        approach_mm=50.0,
+    path = [(start_t_deg + step * i, bottom + (top - bottom) * i / count) for i in range(count + 1)]
+    what = f"spiral, {turns} turns, {points_per_turn} steps per turn"
+    return _scan_program(
+        name, what, cylinder, standoff_mm, reach_mm, path, speed=speed, alter_mode=alter_mode,
+        config=config,
     )  # fmt: skip
-    return ScanProgram(name, text, tool, tuple(points), tuple(phis))
