@@ -102,6 +102,15 @@ def check_listen(listen: list[str], zenoh_config: str | None, insecure: bool) ->
             )
 
 
+def zenoh_session_config(args: argparse.Namespace):  # -> zenoh.Config, ValueError
+    """The Zenoh session config of ``--zenoh-config``, ``--listen`` and ``--connect``, once
+    :func:`check_listen` has let the ``--listen`` endpoints through (``--insecure``)."""
+    from valter.bus.config import session_config
+
+    check_listen(args.listen, args.zenoh_config, args.insecure)
+    return session_config(args.zenoh_config, args.listen, args.connect)
+
+
 def _config(args: argparse.Namespace):  # -> BridgeConfig, ValueError on bad usage
     from valter.bus.keys import check_chunk
     from valter.ros2.bridge import BridgeConfig
@@ -179,14 +188,12 @@ def _signer(args: argparse.Namespace, robot: str, sensor_id: str):  # -> SampleS
 
 
 def run(args: argparse.Namespace) -> int:
-    from valter.bus.config import session_config
     from valter.bus.session import open_session
 
     try:
         config = _config(args)
         signer = _signer(args, config.robot, config.sensor_id)
-        check_listen(args.listen, args.zenoh_config, args.insecure)
-        zconfig = session_config(args.zenoh_config, args.listen, args.connect)
+        zconfig = zenoh_session_config(args)
     except ValueError as exc:
         print(f"valter ros2: {exc}", file=sys.stderr)
         return 2

@@ -133,17 +133,15 @@ def _convert(args: argparse.Namespace, workpiece: dict | None) -> int:
 def _live(args: argparse.Namespace, workpiece: dict | None) -> int:
     import foxglove
 
-    from valter.bus.config import session_config
     from valter.bus.keys import check_chunk
     from valter.bus.session import open_session
-    from valter.cli.ros2 import check_listen
+    from valter.cli.ros2 import zenoh_session_config
     from valter.foxglove.channels import CellChannels
     from valter.foxglove.live import LiveCell
 
     try:
         check_chunk("robot", args.robot)
-        check_listen(args.listen, args.zenoh_config, args.insecure)
-        zconfig = session_config(args.zenoh_config, args.listen, args.connect)
+        zconfig = zenoh_session_config(args)
     except ValueError as exc:
         print(f"valter view: {exc}", file=sys.stderr)
         return 2
