@@ -90,16 +90,7 @@ def run_init(args: argparse.Namespace) -> int:
         return 2
     if args.arm:
         return _init_router(args)
-    deployment = _made(
-        lambda: init_keystore(
-            args.dir,
-            args.robot,
-            args.sensor or ["ultrasound/ultrasound0"],
-            hosts=args.host,
-            days=args.days,
-            force=args.force,
-        )
-    )
+    deployment = _made(init_keystore, args, args.robot)
     if isinstance(deployment, int):
         return deployment
     roles = {u: str(deployment.role_dir(u)) for u in deployment.users}
@@ -113,13 +104,17 @@ def run_init(args: argparse.Namespace) -> int:
     return 0
 
 
-def _made(make):
-    """The key store ``make()`` writes, or the exit code after saying why it could not
-    (2 for bad usage, 1 otherwise)."""
+def _made(make, args: argparse.Namespace, who, **extra):
+    """The key store ``make`` writes into ``--dir`` for ``who`` (a robot, or arms) with the
+    ``--sensor``, ``--host``, ``--days`` and ``--force`` given, or the exit code after
+    saying why it could not (2 for bad usage, 1 otherwise)."""
     from valter.security.keystore import KeystoreError
 
+    sensors = args.sensor or ["ultrasound/ultrasound0"]
     try:
-        return make()
+        return make(
+            args.dir, who, sensors, hosts=args.host, days=args.days, force=args.force, **extra
+        )
     except KeystoreError as exc:
         print(f"valter keys init: {exc}", file=sys.stderr)
         return 2 if exc.usage else 1
@@ -128,17 +123,7 @@ def _made(make):
 def _init_router(args: argparse.Namespace) -> int:
     from valter.security.router_keys import ROUTER, init_router_keystore
 
-    deployment = _made(
-        lambda: init_router_keystore(
-            args.dir,
-            args.arm,
-            args.sensor or ["ultrasound/ultrasound0"],
-            router=args.router,
-            hosts=args.host,
-            days=args.days,
-            force=args.force,
-        )
-    )
+    deployment = _made(init_router_keystore, args, args.arm, router=args.router)
     if isinstance(deployment, int):
         return deployment
     roles = {u: str(deployment.role_dir(u)) for u in [ROUTER, *deployment.users()]}
