@@ -14,6 +14,7 @@ import subprocess
 import sys
 import time
 
+from tests.processes import running
 from valter.bus import free_port
 from valter.protocol import (
     AlterData,
@@ -74,19 +75,14 @@ def _ten_cycles(conn: socket.socket, rep_timeout: float, what: str) -> list[int]
 def _gateway(port: str, *extra: str):
     """The gateway process on ``port`` (a pyserial URL), killed if the test ends before
     :func:`_stopped` stopped it."""
-    proc = subprocess.Popen(
+    with running(
         [
             sys.executable, "-m", "gateway.cli", "--port", port,
             "--listen", f"tcp/127.0.0.1:{free_port()}", "--json-summary", *extra,
         ],
         stdout=subprocess.PIPE, text=True,
-    )  # fmt: skip
-    try:
+    ) as proc:  # fmt: skip
         yield proc
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait()
 
 
 def _stopped(proc: subprocess.Popen) -> dict:

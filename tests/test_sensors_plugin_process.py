@@ -12,10 +12,12 @@ import subprocess
 import sys
 import time
 from collections.abc import Iterator
+from contextlib import contextmanager
 
 import numpy as np
 import pytest
 
+from tests.processes import running
 from valter.bus import (
     LatestSubscriber,
     Pose,
@@ -81,8 +83,11 @@ def bus() -> Iterator[tuple[object, int]]:
     session.close()
 
 
-def start_plugin(port: int, *extra: str) -> subprocess.Popen[str]:
-    return subprocess.Popen(
+@contextmanager
+def plugin(port: int, *extra: str) -> Iterator[subprocess.Popen[str]]:
+    """The plugin process connected to the bus on ``port``; killed on the way out if a
+    check failed before :func:`stop` ended it."""
+    with running(
         [
             sys.executable,
             "-m",
@@ -95,21 +100,33 @@ def start_plugin(port: int, *extra: str) -> subprocess.Popen[str]:
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
+    ) as proc:
+        yield proc
+
+
+def stop(proc: subprocess.Popen[str], signum: int) -> tuple[str, str]:
+    """Send ``signum`` and wait for the plugin to exit: its stdout and stderr."""
+    proc.send_signal(signum)
+    return proc.communicate(timeout=10)
+
+
+def echoes_of(session) -> tuple[list[UltrasoundEcho], object]:
+    """The plugin's samples as they arrive (decoded, in order) and their subscriber."""
+    received: list[UltrasoundEcho] = []
+    sub = session.declare_subscriber(
+        sensor_key(ROBOT, "ultrasound", SENSOR),
+        lambda s: received.append(UltrasoundEcho.decode(s.payload.to_bytes())),
     )
+    return received, sub
 
 
 def test_truth_to_samples_round_trip_is_deterministic(bus) -> None:
     session, port = bus
     samples = LatestSubscriber(session, sensor_key(ROBOT, "ultrasound", SENSOR))
     health = LatestSubscriber(session, sensor_health_key(ROBOT, "ultrasound", SENSOR))
-    received: list[UltrasoundEcho] = []
-    sub = session.declare_subscriber(
-        sensor_key(ROBOT, "ultrasound", SENSOR),
-        lambda s: received.append(UltrasoundEcho.decode(s.payload.to_bytes())),
-    )
+    received, sub = echoes_of(session)
     pub = declare_stream_publisher(session, truth_key(ROBOT))
-    proc = start_plugin(port)
-    try:
+    with plugin(port) as proc:
         assert wait_for_subscribers(pub, 20.0), "plugin never subscribed to the truth"
         assert health.store.wait(lambda d: len(d) == 1, 10.0)
         first = next(iter(health.store.snapshot().values())).payload
@@ -121,12 +138,7 @@ def test_truth_to_samples_round_trip_is_deterministic(bus) -> None:
                 pub.put(b'{"schema": "valter.sim.truth/1", "cycle": Infinity}')
             time.sleep(0.002)
         assert samples.store.wait(lambda _d: len(received) >= n, 10.0)
-        proc.send_signal(signal.SIGTERM)
-        out, err = proc.communicate(timeout=10)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait()
+        out, err = stop(proc, signal.SIGTERM)
     sub.undeclare()
     assert proc.returncode == 0, err
     assert "rejected ground truth" in err and "Infinity" not in out
@@ -156,23 +168,13 @@ def test_truth_to_samples_round_trip_is_deterministic(bus) -> None:
 
 def test_periodic_trigger_samples_at_the_rate_from_the_latest_truth(bus) -> None:
     session, port = bus
-    received: list[UltrasoundEcho] = []
-    sub = session.declare_subscriber(
-        sensor_key(ROBOT, "ultrasound", SENSOR),
-        lambda s: received.append(UltrasoundEcho.decode(s.payload.to_bytes())),
-    )
+    received, sub = echoes_of(session)
     pub = declare_stream_publisher(session, truth_key(ROBOT))
-    proc = start_plugin(port, "--trigger", "rate", "--rate", "200", "--latency-ms", "3")
-    try:
+    with plugin(port, "--trigger", "rate", "--rate", "200", "--latency-ms", "3") as proc:
         assert wait_for_subscribers(pub, 20.0)
         pub.put(truth_at(5).encode())
         time.sleep(1.0)
-        proc.send_signal(signal.SIGINT)
-        _out, err = proc.communicate(timeout=10)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait()
+        _out, err = stop(proc, signal.SIGINT)
     sub.undeclare()
     pub.undeclare()
     assert proc.returncode == 0, err
