@@ -186,6 +186,17 @@ def rig(tmp_path):
     controller.close()
 
 
+def gateway_and_sensor(rig, *extra: str) -> tuple[subprocess.Popen, Sensor]:
+    """The gateway started with ``extra`` and its link up, and a :class:`Sensor` on its
+    Zenoh port given 0.5 s to reach it (the Zenoh link between the two sessions)."""
+    controller, start, zport, _record = rig
+    gateway = start(*extra)
+    controller.wait_up()
+    sensor = Sensor(zport)
+    time.sleep(0.5)
+    return gateway, sensor
+
+
 def _stop(proc: subprocess.Popen, signalled: bool = False) -> tuple[int, dict]:
     if not signalled:
         proc.send_signal(signal.SIGTERM)
@@ -255,11 +266,8 @@ def test_wall_clock_session_recovery_shutdown_and_replay(rig):
 
 
 def test_bad_sensor_data_holds_then_ends_alter(rig):
-    controller, start, zport, record = rig
-    gateway = start("--max-age-ms", "50", "--hold-limit-ms", "300")
-    controller.wait_up()
-    sensor = Sensor(zport)
-    time.sleep(0.5)
+    controller, _start, _zport, record = rig
+    gateway, sensor = gateway_and_sensor(rig, "--max-age-ms", "50", "--hold-limit-ms", "300")
     try:
         controller.start_alter(mode=0)
         first = None

@@ -13,7 +13,12 @@ import time
 
 import zenoh
 
-from tests.test_gateway_daemon import Sensor, _stop, rig  # noqa: F401 (rig: a fixture)
+from tests.test_gateway_daemon import (  # noqa: F401 (rig: a fixture)
+    Sensor,
+    _stop,
+    gateway_and_sensor,
+    rig,
+)
 from valter.bus import query_json, sensor_key, status_key
 from valter.protocol import AlterEnd, CycleRequest, EndReason, Error, ErrorCode, Status
 from valter.recording import Recorder, read_recording
@@ -38,11 +43,8 @@ def _ended(controller) -> bool:
 
 
 def test_a_sample_from_the_future_never_disables_the_data_age_watchdog(rig):  # noqa: F811
-    controller, start, zport, _record = rig
-    gateway = start("--max-age-ms", "100", "--hold-limit-ms", "300")
-    controller.wait_up()
-    sensor = Sensor(zport)
-    time.sleep(0.5)
+    controller, _start, _zport, _record = rig
+    gateway, sensor = gateway_and_sensor(rig, "--max-age-ms", "100", "--hold-limit-ms", "300")
     try:
         for session in range(2):  # ... nor in a later session
             controller.start_alter(mode=1)
@@ -69,11 +71,8 @@ def test_nested_and_oversized_payloads_stop_no_bookkeeping_and_replay_counts_rep
     rig,  # noqa: F811
     tmp_path,
 ):
-    controller, start, zport, record = rig
-    gateway = start("--max-age-ms", "2000")
-    controller.wait_up()
-    sensor = Sensor(zport)
-    time.sleep(0.5)
+    controller, _start, _zport, record = rig
+    gateway, sensor = gateway_and_sensor(rig, "--max-age-ms", "2000")
     try:
         controller.start_alter(mode=3)
         for cycle in range(40):
@@ -111,11 +110,8 @@ def test_nested_and_oversized_payloads_stop_no_bookkeeping_and_replay_counts_rep
 def test_a_flood_of_unknown_ids_and_bad_samples_is_counted_not_logged_or_recorded(
     rig,  # noqa: F811
 ):
-    controller, start, zport, record = rig
-    gateway = start("--max-age-ms", "2000")
-    controller.wait_up()
-    sensor = Sensor(zport)
-    time.sleep(0.5)
+    controller, _start, _zport, record = rig
+    gateway, sensor = gateway_and_sensor(rig, "--max-age-ms", "2000")
     stop = threading.Event()
 
     def flood() -> None:  # made-up ids on the gateway's robot, as fast as Python puts
@@ -161,11 +157,8 @@ def test_a_flood_of_unknown_ids_and_bad_samples_is_counted_not_logged_or_recorde
 
 
 def test_status_answers_its_own_key_fresh_and_refuses_floods(rig):  # noqa: F811
-    controller, start, zport, _record = rig
-    gateway = start()
-    controller.wait_up()
-    sensor = Sensor(zport)
-    time.sleep(0.5)
+    controller, _start, _zport, _record = rig
+    gateway, sensor = gateway_and_sensor(rig)
     key = status_key("puma")
     try:
         first = query_json(sensor.session, key)
