@@ -10,9 +10,9 @@ from __future__ import annotations
 import argparse
 import json
 import math
-from pathlib import Path
 from typing import Any
 
+from valter.argv import read_text_file
 from valter.sensors.ascan import AScanModel
 from valter.sensors.probe_model import MODELS, ProbeModel
 from valter.workpiece import Workpiece, workpiece_from_dict
@@ -62,16 +62,17 @@ def _numbers(count: int, example: str):
 def load_workpiece(text: str | None) -> Workpiece:
     """The workpiece of ``--workpiece``: inline JSON, ``@FILE`` with JSON, or None for
     :data:`DEFAULT_WORKPIECE`; a ``{"type": "mesh"}`` is a
-    :class:`valter.planning.mesh_workpiece.MeshWorkpiece`."""
+    :class:`valter.planning.mesh_workpiece.MeshWorkpiece`. A FILE is read bounded
+    (:func:`valter.argv.read_text_file`: at most 1 MiB of UTF-8)."""
     if text is None:
         return workpiece_from_dict(DEFAULT_WORKPIECE)
     source = "--workpiece"
     if text.startswith("@"):
         source = text[1:]
         try:
-            text = Path(source).read_text()
-        except OSError as exc:
-            raise ValueError(f"workpiece file {source}: cannot read ({exc.strerror})") from None
+            text = read_text_file(source)
+        except ValueError as exc:
+            raise ValueError(f"workpiece file {exc}") from None
     try:
         data = json.loads(text)
     except ValueError as exc:
