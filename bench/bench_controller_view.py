@@ -6,10 +6,18 @@ directions held to the wire time of the rate and stamped by the line model
 (protocols/val2-alter.md TIM-1, TIM-10). For every cycle it measures the time from the
 request's last byte to the reply's first byte and to its last byte, and counts each miss
 (reply's last byte after the boundary it is applied at, less the 1 ms guard) by cause:
-``host stall`` (this machine paused: the stall monitor, valter.stall, saw a gap of 3 ms or
-more), ``controller late`` (the suite's own request went out late), ``gateway`` (none of
-those). The gateway's own figures (request read to reply written, its misses by class)
-stand beside them as a diagnostic. With SCHED_FIFO allowed, the gateway runs at priority
+``host stall`` (this machine paused: the stall monitors, one pinned to each CPU
+(valter.stall.CpuStallMonitors), saw gaps of 1.5 ms or more lasting at least the
+lateness), ``controller late`` (the suite's own request went out late), ``gateway`` (none
+of those). The gateway's own figures (request read to reply written, its misses by class)
+stand beside them as a diagnostic.
+
+A second table attributes the time (valter.response_attribution): every cycle's window
+[request's last byte, reply's first byte] is split with the gateway's own times of the
+cycle (``--timing-log``: its loop busy when the byte came, its wake-up, its reply path)
+and the line's (a frame queued ahead of the reply), and each response over 1 ms and each
+miss gets one cause; percentiles are given over all cycles and over the cycles no stall
+overlapped. With SCHED_FIFO allowed, the gateway runs at priority
 50 and the suite's controller one above it (as in bench_gateway). The gateway corrects
 (the default) on ultrasound samples published at 1 kHz by a separate process, and records
 to MCAP.
@@ -38,6 +46,13 @@ from bench.gateway_rig import (
     with_repo_on_path,
 )
 from bench.pty_floor import round_trips
+from valter.response_attribution import (
+    HostTimes,
+    Summary,
+    Window,
+    attribute_all,
+    summarize,
+)
 
 TITLE = "Controller-observed response time of valter-gateway (28 ms paced, 4 ms unpaced)"
 RUNS = (
@@ -47,13 +62,45 @@ RUNS = (
 )
 
 
+#: the stall monitors' SCHED_FIFO priority: above the controller (RT_PRIORITY + 1)
+MONITOR_PRIORITY = RT_PRIORITY + 2
+STALL_THRESHOLD_S = 0.0015
+
+
+def attribution(role, timing_log: Path) -> tuple[Summary, str]:
+    """The attribution of every cycle of ``role``'s session (valter.response_attribution)
+    with the gateway's timing log; returns the summary and the stall monitors' scheduling."""
+    from gateway.timing_log import read_timing_log
+    from valter.protocol.timing import CONTROLLER_GUARD_S
+
+    b, t = role.budget, role.cycle_s
+    by_cycle = {
+        e["cycle"]: HostTimes(e["idle_ns"] / 1e9, e["read_ns"] / 1e9, e["written_ns"] / 1e9)
+        for e in (read_timing_log(timing_log) if timing_log.exists() else [])
+    }
+    windows, host = [], {}
+    for c in role.sessions[0].cycles:
+        first = c.replies[0] if c.replies else None
+        due = c.boundary + b.reply_lead * t - CONTROLLER_GUARD_S
+        late = c.req_last - (c.boundary + b.request_wire_s)
+        reply = (first[1], first[2]) if first else (None, None)
+        windows.append(Window(c.cycle, c.boundary, c.req_last, *reply, due, late))
+        if c.cycle in by_cycle:
+            host[len(windows) - 1] = by_cycle[c.cycle]
+    stalls = [(s.start_ns / 1e9, s.end_ns / 1e9) for s in role.stalls.stalls()]
+    frames = [(r.first, r.last) for r in role.inbox] + [(r.first, r.last) for r in role.controls]
+    found = attribute_all(windows, stalls, frames, role.line.byte_s, host)
+    return summarize(found), role.stalls.scheduling
+
+
 def run_one(tmp: Path, baud: int, cycle_s: float, paced: bool, seconds: float, rt: list[str]):
     """One run: the suite's controller against valter-gateway; returns (controller view,
-    gateway summary)."""
+    gateway summary, attribution summary)."""
     from valter.bus import free_port
     from valter.conformance.as_controller import ControllerRole
     from valter.conformance.line import Line
     from valter.conformance.report import Report
+    from valter.stall import CpuStallMonitors
 
     link = tmp / f"serial{baud}"
     zport = free_port()
@@ -73,6 +120,8 @@ def run_one(tmp: Path, baud: int, cycle_s: float, paced: bool, seconds: float, r
                 f"tcp/127.0.0.1:{zport}",
                 "--record",
                 str(tmp / f"run{baud}.mcap"),
+                "--timing-log",
+                str(tmp / f"timing{baud}.jsonl"),
                 "--json-summary",
                 "--sessions",
                 "1",
@@ -86,6 +135,10 @@ def run_one(tmp: Path, baud: int, cycle_s: float, paced: bool, seconds: float, r
         procs.append(subprocess.Popen([*PUBLISHER, str(zport)], env=with_repo_on_path()))
         time.sleep(1.0)
         role = ControllerRole(line, Report("host", str(link), baud), cycle_s=cycle_s)
+        # one monitor per CPU, above the controller: a steal of either vCPU is seen
+        role.stalls = CpuStallMonitors(
+            STALL_THRESHOLD_S, 0.0005, priority=MONITOR_PRIORITY if rt else 0
+        )
         restore = controller_priority(rt)  # the reference clock: one above the gateway
         try:
             view = role.measure(round(seconds / cycle_s))
@@ -95,7 +148,10 @@ def run_one(tmp: Path, baud: int, cycle_s: float, paced: bool, seconds: float, r
         out, _ = gw.communicate(timeout=30)
         lines = [x for x in out.splitlines() if x.startswith("{")]
         summary = json.loads(lines[-1]) if lines else {}
-        return view, summary
+        found, scheduling = attribution(role, tmp / f"timing{baud}.jsonl")
+        view["monitors"] = scheduling
+        view["stalls_by_cpu"] = {cpu: s.count for cpu, s in role.stalls.summary_by_cpu().items()}
+        return view, summary, found
     finally:
         stop(procs)
         line.close()
@@ -123,6 +179,20 @@ def _row(label: str, view: dict, gw: dict) -> str:
     )
 
 
+def _causes(counts: dict[str, int]) -> str:
+    return ", ".join(f"{k} {v}" for k, v in sorted(counts.items(), key=lambda kv: -kv[1])) or "-"
+
+
+def _attribution_row(label: str, view: dict, a: Summary) -> str:
+    p, q = a.all_ms, a.unstalled_ms
+    stalls = ", ".join(f"CPU {c}: {n}" for c, n in view["stalls_by_cpu"].items())
+    return (
+        f"| {label} | {a.cycles} | {a.unstalled} | {_ms(p['p50'])} | {_ms(p['p99'])} | "
+        f"{_ms(p['p999'])} | {_ms(q['p50'])} | {_ms(q['p99'])} | {_ms(q['p999'])} | "
+        f"{_causes(a.over_limit)} | {_causes(a.misses)} | {stalls} |"
+    )
+
+
 def run(quick: bool) -> str:
     seconds = float(os.environ.get("BENCH_GATEWAY_SECONDS", "10" if quick else "60"))
     rt = realtime_flags()
@@ -132,11 +202,25 @@ def run(quick: bool) -> str:
         "miss: gateway | host stalls | gateway's own p50 / p99 / p99.9 ms | gateway's misses |",
         "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
+    table2 = [
+        "",
+        "",
+        "Where the time goes (valter.response_attribution): responses to the first byte over "
+        "all cycles and over the cycles no stall overlapped, and one cause for each response "
+        "over 1 ms and for each miss.",
+        "",
+        "| run | cycles | no stall overlapped | all: p50 ms | p99 | p99.9 | no stall: p50 ms | "
+        "p99 | p99.9 | over 1 ms, by cause | misses, by cause | stalls by CPU |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    monitors = ""
     with tempfile.TemporaryDirectory() as tmp:
         for label, baud, cycle_s, paced in RUNS:
             print(f"   {label}, {seconds:g} s", file=sys.stderr)
-            view, gw = run_one(Path(tmp), baud, cycle_s, paced, seconds, rt)
+            view, gw, found = run_one(Path(tmp), baud, cycle_s, paced, seconds, rt)
             rows.append(_row(label, view, gw))
+            table2.append(_attribution_row(label, view, found))
+            monitors = view["monitors"]
     floor = [
         "",
         "",
@@ -157,10 +241,22 @@ def run(quick: bool) -> str:
         "\n\nTimes from the request's last byte on the line to the reply's first and last "
         "byte on the line, as the controller (the conformance suite's) sees them; both "
         "directions paced at the rate except in the 4 ms run. A miss is a reply whose last "
-        "byte came after the boundary it is applied at less 1 ms. Host stalls: gaps of 3 ms "
-        "or more in the suite's stall monitor. The gateway's own figure (request read to "
-        "reply written) is a diagnostic: it cannot see a request that waits unread. "
+        "byte came after the boundary it is applied at less 1 ms. Host stalls: gaps of "
+        f"{STALL_THRESHOLD_S * 1e3:g} ms or more in the stall monitors' 0.5 ms wake-ups, one "
+        f"monitor pinned to each CPU ({monitors}), both CPUs counted. The gateway's own "
+        "figure (request read to reply written) is a diagnostic: it cannot see a request "
+        "that waits unread. "
         f"Gateway scheduling: {'SCHED_FIFO' if rt else 'normal scheduler'}. Aim: p99 to the "
         "first byte at or below 1 ms; no miss the stall monitor does not explain."
     )
-    return "\n".join(rows) + note + "\n".join(floor)
+    causes = (
+        "\n\nCauses: host_stall (the monitors were stalled at least the excess over 1 ms, or "
+        "a miss's lateness), controller_late (the suite's request went out over 2 ms late), "
+        "else the largest part of the window: gateway_busy (the request's last byte came "
+        "while the gateway's loop ran a callback), gateway_wake (from then to its read: the "
+        "pty's hand-over and the loop's wake-up), gateway_reply (read to reply written), "
+        "frame_ahead (the reply waited on the paced line behind earlier frames), "
+        "controller_read (reply written to its first byte read by the controller: the "
+        "pty's hand-over and the controller's wake-up)."
+    )
+    return "\n".join(rows) + note + "\n".join(table2) + causes + "\n".join(floor)

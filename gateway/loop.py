@@ -38,6 +38,7 @@ from gateway.records import CycleRecord
 from gateway.reply import ReplyPath
 from gateway.safety import SampleGate
 from gateway.slack import SLICE_BUDGET_NS, GarbageCollection, Slack
+from gateway.timing_log import TimingLog
 from gateway.transport import Backoff, SerialTransport
 from valter import realtime
 from valter.protocol import CycleRequest
@@ -76,7 +77,10 @@ class Gateway(Dispatch):
         self._connecting: asyncio.Task | None = None
         self._backoff = Backoff(config.reopen_initial_s, config.reopen_max_s)
         self._loop: asyncio.AbstractEventLoop | None = None
-        self.slack = Slack(lambda f: self._loop.call_soon(f))
+        self.slack = Slack(lambda f: self._loop.call_soon(self._timed, f))
+        # --timing-log: when the loop last finished a callback, and its value at the read
+        self._idle_ns = self._read_idle_ns = 0
+        self.timing = TimingLog(config.timing_log) if config.timing_log else None
         self._stop: asyncio.Event | None = None
         self._alter_ended: asyncio.Event | None = None
         self._timer: asyncio.TimerHandle | None = None
@@ -147,6 +151,8 @@ class Gateway(Dispatch):
         if self._zenoh is not None:
             self._zenoh.close()
         self.stall.stop()
+        if self.timing is not None:
+            self.timing.close()
         self.books.close(self.summary())
 
     # --- the port --------------------------------------------------------------------
@@ -204,12 +210,22 @@ class Gateway(Dispatch):
             self.handle(self.session.tick(time.monotonic()), time.monotonic_ns())
         finally:
             self._flush()  # the link's ACK/NAK and its timers, whatever happened
+            self._idle_ns = time.monotonic_ns()
 
     def _on_data(self, data: bytes, read_ns: int) -> None:
+        self._read_idle_ns = self._idle_ns
         try:
             self.handle(self.session.feed(data, read_ns / 1e9), read_ns)
         finally:
             self._flush()
+            self._idle_ns = time.monotonic_ns()
+
+    def _timed(self, work) -> None:
+        """Run a slack item, noting when the loop is free again (--timing-log)."""
+        try:
+            work()
+        finally:
+            self._idle_ns = time.monotonic_ns()
 
     # --- the reply path --------------------------------------------------------------
     def on_request(self, request: CycleRequest, read_ns: int) -> None:
@@ -246,6 +262,9 @@ class Gateway(Dispatch):
         record.cpu_ns = time.thread_time_ns() - cpu_ns
         self._records.append(record)
         self.slack.add(self.path.prepare_next, self._account, self._drain, self._gc.collect)
+        if self.timing is not None:
+            self.timing.add(request.cycle, self._read_idle_ns, read_ns, record.written_ns)
+            self.slack.add(self.timing.flush)
 
     def _answer_now(
         self, request: CycleRequest, read_ns: int, m: Measurement | None, extra: tuple[str, ...]
@@ -288,6 +307,7 @@ class Gateway(Dispatch):
         if not self._stop.is_set():
             idle = self.session.alter is None
             self._loop.call_later(SAMPLE_POLL_IDLE_S if idle else SAMPLE_POLL_S, self._sample_tick)
+        self._idle_ns = time.monotonic_ns()
 
     def on_session_dropped(self) -> None:
         self.wait.cancel()

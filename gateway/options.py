@@ -247,6 +247,14 @@ class BusOptions:
         ENDPOINTS, "Zenoh endpoint to connect to (repeatable)", default=(), metavar="ENDPOINT"
     )
     record: str = spec(PATH, "write an MCAP recording to PATH", default="", metavar="PATH")
+    timing_log: str = spec(
+        PATH,
+        "write one JSON line per reply to PATH with the loop's own times (monotonic ns: end "
+        "of the loop's last callback before the read, request read, reply written), for "
+        "attributing the controller-observed response time (valter.response_attribution)",
+        default="",
+        metavar="PATH",
+    )
     keystore: str = spec(
         PATH,
         "check every sample's signature with the key store at PATH (valter keys init DIR); "

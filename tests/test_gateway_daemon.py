@@ -16,6 +16,7 @@ from pathlib import Path
 
 import pytest
 
+from gateway.timing_log import read_timing_log
 from valter.bus import (
     CycleState,
     LatestSubscriber,
@@ -207,7 +208,8 @@ def _stop(proc: subprocess.Popen, signalled: bool = False) -> tuple[int, dict]:
 
 def test_wall_clock_session_recovery_shutdown_and_replay(rig):
     controller, start, zport, record = rig
-    gateway = start("--max-age-ms", "2000")
+    timing = record.with_name("timing.jsonl")
+    gateway = start("--max-age-ms", "2000", "--timing-log", str(timing))
     controller.wait_up()
     sensor = Sensor(zport)
     cycles = LatestSubscriber(sensor.session, cycle_key("puma"))
@@ -253,6 +255,10 @@ def test_wall_clock_session_recovery_shutdown_and_replay(rig):
         sensor.close()
     assert code == 0, summary
     assert summary["cycles"] == 50 and summary["sessions"] >= 2
+    # --timing-log: one line per reply, the loop's times on the monotonic clock in order
+    times = read_timing_log(timing)
+    assert [t["cycle"] for t in times] == [*range(40), *range(100, 110)]
+    assert all(0 < t["idle_ns"] <= t["read_ns"] < t["written_ns"] for t in times)
     rec = read_recording(record)
     assert not rec.truncated
     events = [m.data["kind"] for m in rec.topic("/gateway/event")]

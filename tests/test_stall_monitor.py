@@ -12,7 +12,7 @@ import time
 
 import pytest
 
-from valter.stall import Stall, StallMonitor
+from valter.stall import CpuStallMonitors, Stall, StallMonitor
 
 CHILD = """
 import json, sys, time
@@ -130,3 +130,24 @@ def test_a_paused_monitor_does_not_wake_and_counts_no_gap():
         assert monitor.stalls_between(quiet_from, quiet_to) == []
     finally:
         monitor.stop()
+
+
+def test_one_monitor_pinned_to_each_cpu_each_sees_a_gil_hold():
+    """CpuStallMonitors: one thread per allowed CPU, each pinned to it, each stall tagged
+    with its CPU; a C call holding the GIL stalls all of them."""
+    cpus = sorted(os.sched_getaffinity(0))
+    data = [random.random() for _ in range(600_000)]
+    with CpuStallMonitors(threshold_s=0.02, period_s=0.001) as monitors:
+        time.sleep(0.05)
+        pinned = {m.cpu: os.sched_getaffinity(m._thread.native_id) for m in monitors.monitors}
+        t0 = time.monotonic_ns()
+        sorted(data)
+        t1 = time.monotonic_ns()
+        time.sleep(0.05)
+    assert (t1 - t0) / 1e9 > 0.04, "the sort was too quick to make a stall"
+    assert pinned == {c: {c} for c in cpus}
+    assert all(f"CPU {c}" in monitors.scheduling for c in cpus)
+    assert {s.cpu for s in monitors.stalls_between(t0, t1)} == set(cpus)
+    by_cpu = monitors.summary_by_cpu()
+    assert monitors.summary().count == sum(s.count for s in by_cpu.values()) >= len(cpus)
+    assert monitors.wakes > 20

@@ -18,8 +18,19 @@ lowers the switch interval can use a lower threshold (valter-gateway: 0.5 ms int
 0.5 ms period, 2.5 ms threshold).
 
 A thread sees the gaps of the CPU it runs on: a hypervisor that deschedules one vCPU of
-several stalls only the threads on it, so a caller that needs its own thread's gaps also
+several stalls only the threads on it. :class:`CpuStallMonitors` therefore runs one
+monitor pinned to each allowed CPU (``os.sched_setaffinity`` on its own thread), under
+SCHED_FIFO above the watched loop when allowed, so that a steal of any vCPU is seen and
+each :class:`Stall` says which CPU it hit. A caller that needs its own thread's gaps also
 compares that thread's CPU time with the wall time (gateway.deadline does).
+
+Threshold, from data (``python -m bench.stall_gaps``: two pinned SCHED_FIFO monitors,
+0.5 ms period, 20 s on this project's VM under load): 1250 gaps of 0.7-1.5 ms (timer
+slack, the two monitors handing each other the GIL), then a valley (60 of 1.5-2 ms) and
+a population of 2-50 ms (59 gaps: vCPUs taken away). The per-CPU monitors default to
+1.5 ms; with the normal scheduler the same run saw thousands of gaps of every length
+(other runnable threads), which is why the monitors should run above everything they
+watch.
 
 Times are ``time.monotonic_ns()`` values (CLOCK_MONOTONIC, shared by all processes on the
 host, so other processes' readings can be compared with them).
@@ -27,6 +38,7 @@ host, so other processes' readings can be compared with them).
 
 from __future__ import annotations
 
+import os
 import sys
 import threading
 import time
@@ -37,10 +49,12 @@ from dataclasses import dataclass
 @dataclass(frozen=True)
 class Stall:
     """One gap: the monitor's last wake before it (``start_ns``) and its first wake after
-    it (``end_ns``), monotonic nanoseconds."""
+    it (``end_ns``), monotonic nanoseconds; ``cpu``: the CPU the monitor was pinned to
+    (None: not pinned)."""
 
     start_ns: int
     end_ns: int
+    cpu: int | None = None
 
     @property
     def duration_s(self) -> float:
@@ -68,11 +82,19 @@ class StallMonitor:
     """Background thread recording every scheduling gap longer than ``threshold_s``.
 
     Use as a context manager or call :meth:`start` and :meth:`stop`. ``capacity`` bounds
-    the ring of kept stalls (oldest dropped first); the counts cover all of them.
+    the ring of kept stalls (oldest dropped first); the counts cover all of them. ``cpu``
+    pins the thread to that CPU; ``priority`` > 0 puts it under SCHED_FIFO (if refused,
+    it stays on the normal scheduler: :attr:`scheduling` says which it got).
     """
 
     def __init__(
-        self, threshold_s: float = 0.020, period_s: float = 0.001, capacity: int = 4096
+        self,
+        threshold_s: float = 0.020,
+        period_s: float = 0.001,
+        capacity: int = 4096,
+        *,
+        cpu: int | None = None,
+        priority: int = 0,
     ) -> None:
         if not 0 < period_s < threshold_s:
             raise ValueError(
@@ -100,13 +122,17 @@ class StallMonitor:
         self._started_ns = 0
         self._last_ns = 0
         self._wakes = 0
+        self.cpu, self.priority = cpu, priority
+        #: the monitor thread's scheduling once it runs, e.g. "CPU 1, SCHED_FIFO 52"
+        self.scheduling = ""
 
     def start(self) -> StallMonitor:
         """Start the monitor thread (once)."""
         if self._thread is not None:
             raise RuntimeError("StallMonitor already started")
         self._started_ns = self._last_ns = time.monotonic_ns()
-        self._thread = threading.Thread(target=self._run, name="stall-monitor", daemon=True)
+        name = "stall-monitor" if self.cpu is None else f"stall-monitor-cpu{self.cpu}"
+        self._thread = threading.Thread(target=self._run, name=name, daemon=True)
         self._thread.start()
         return self
 
@@ -133,8 +159,26 @@ class StallMonitor:
     def __exit__(self, *_exc: object) -> None:
         self.stop()
 
+    def _place(self) -> None:
+        """Pin and prioritise the calling (monitor) thread as asked; never raises."""
+        done = []
+        if self.cpu is not None:
+            try:
+                os.sched_setaffinity(0, {self.cpu})
+                done.append(f"CPU {self.cpu}")
+            except OSError as exc:
+                done.append(f"CPU {self.cpu} refused ({exc.strerror})")
+        if self.priority > 0:
+            try:
+                os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(self.priority))
+                done.append(f"SCHED_FIFO {self.priority}")
+            except OSError:
+                done.append("normal scheduler (SCHED_FIFO refused)")
+        self.scheduling = ", ".join(done) or "inherited"
+
     def _run(self) -> None:
-        last = self._last_ns
+        self._place()
+        last = self._last_ns = time.monotonic_ns()
         while not self._stop.is_set():
             if not self._running.is_set():
                 self._running.wait()
@@ -145,7 +189,7 @@ class StallMonitor:
             gap = now - last
             if gap > self._threshold_ns:
                 with self._lock:
-                    self._ring.append(Stall(last, now))
+                    self._ring.append(Stall(last, now, self.cpu))
                     self._count += 1
                     self._total_ns += gap
                     self._worst_ns = max(self._worst_ns, gap)
@@ -181,3 +225,85 @@ class StallMonitor:
                 monitored_s=(self._last_ns - self._started_ns) / 1e9,
                 threshold_s=self.threshold_s,
             )
+
+
+class CpuStallMonitors:
+    """One :class:`StallMonitor` pinned to each CPU in ``cpus`` (default: every CPU this
+    process may run on), so that a vCPU taken away by the hypervisor is seen whichever
+    vCPU it was. ``priority`` > 0: each monitor under SCHED_FIFO at that priority (give
+    one above the loop it watches), else the normal scheduler. Same interface as
+    :class:`StallMonitor`; the stalls of all CPUs come back merged in start order, each
+    with its ``cpu``, and :meth:`summary` counts them all (a host-wide pause seen on both
+    CPUs counts twice; :meth:`summary_by_cpu` separates them).
+    """
+
+    def __init__(
+        self,
+        threshold_s: float = 0.0015,
+        period_s: float = 0.0005,
+        capacity: int = 65536,
+        *,
+        cpus: set[int] | None = None,
+        priority: int = 0,
+    ) -> None:
+        chosen = sorted(os.sched_getaffinity(0) if cpus is None else cpus)
+        if not chosen:
+            raise ValueError("cpus is empty; allowed: CPU numbers of os.sched_getaffinity(0)")
+        self.threshold_s, self.period_s = threshold_s, period_s
+        self.monitors = [
+            StallMonitor(threshold_s, period_s, capacity, cpu=c, priority=priority) for c in chosen
+        ]
+
+    def start(self) -> CpuStallMonitors:
+        for m in self.monitors:
+            m.start()
+        return self
+
+    def pause(self) -> None:
+        for m in self.monitors:
+            m.pause()
+
+    def resume(self) -> None:
+        for m in self.monitors:
+            m.resume()
+
+    def stop(self) -> None:
+        for m in self.monitors:
+            m.stop()
+
+    def __enter__(self) -> CpuStallMonitors:
+        return self.start()
+
+    def __exit__(self, *_exc: object) -> None:
+        self.stop()
+
+    @property
+    def wakes(self) -> int:
+        """Wake-ups of the monitor that woke least (shows that every one ran)."""
+        return min(m.wakes for m in self.monitors)
+
+    @property
+    def scheduling(self) -> str:
+        return "; ".join(m.scheduling for m in self.monitors)
+
+    def stalls(self) -> list[Stall]:
+        return sorted((s for m in self.monitors for s in m.stalls()), key=lambda s: s.start_ns)
+
+    def stalls_between(self, t0_ns: int, t1_ns: int) -> list[Stall]:
+        found = (s for m in self.monitors for s in m.stalls_between(t0_ns, t1_ns))
+        return sorted(found, key=lambda s: s.start_ns)
+
+    def summary_by_cpu(self) -> dict[int, StallSummary]:
+        return {m.cpu: m.summary() for m in self.monitors}  # type: ignore[misc]
+
+    def summary(self) -> StallSummary:
+        """All CPUs' stalls counted together; the worst of any; monitored time of the
+        shortest-running monitor."""
+        parts = [m.summary() for m in self.monitors]
+        return StallSummary(
+            count=sum(p.count for p in parts),
+            worst_s=max(p.worst_s for p in parts),
+            total_s=sum(p.total_s for p in parts),
+            monitored_s=min(p.monitored_s for p in parts),
+            threshold_s=self.threshold_s,
+        )

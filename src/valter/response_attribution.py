@@ -1,0 +1,261 @@
+"""Where a controller-observed response time goes: each slow response or miss, one cause.
+
+The controller's window of a cycle is [the request's last byte on the line, the reply's
+first byte on the line] (protocols/val2-alter.md TIM-1; ``time.monotonic`` seconds, the
+clock all processes of the host share). When the host under test also reports its own
+times for the cycle (:class:`HostTimes`: valter-gateway's ``--timing-log``), the window
+splits into disjoint parts that add up to it:
+
+- ``gateway_busy``: the request's last byte came while the gateway's loop was running a
+  callback (its previous slice): from that byte to the end of the callback;
+- ``gateway_wake``: from then (or the byte, if the loop was idle) to the read: the pty's
+  hand-over and the loop thread's wake-up (scheduler, GIL);
+- ``gateway_reply``: from the read to the reply written (decode, correction, encode);
+- ``frame_ahead``: the reply's first byte waited on the paced line behind frames the host
+  sent before it (an ACK, an earlier reply still crossing): from the reply written (or
+  the start of those frames, if later) to its first byte;
+- ``controller_read``: the rest, from the reply written to its first byte read: the
+  pty's hand-over and the controller's own wake-up (its lateness).
+
+Without host times (a third-party host) the parts are ``frame_ahead`` and ``host`` (the
+rest). A response longer than ``limit_s`` (1 ms: issue 9's aim), and every miss, gets
+one cause, the first that applies:
+
+1. ``host_stall``: the stall monitors (:mod:`valter.stall`, every CPU) were stalled for at
+   least the response's excess over the limit within the window: without the stall it
+   would have been in time. For a miss, stalled time within [boundary - 5 ms, reply's last
+   byte] at least its lateness (a missing reply: any stall from the request to the due
+   time).
+2. ``controller_late`` (misses only): the controller sent its request more than
+   :data:`REQUEST_SLACK_S` after it planned to.
+3. otherwise the largest part of the window (for a missing reply: ``no_reply``).
+
+Stall spans and frame spans are (start, end) pairs in seconds; a frame span is the line
+times of its first and last byte (valter.conformance.line.Rx).
+"""
+
+from __future__ import annotations
+
+import bisect
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+#: a response longer than this (s) gets a cause (issue 9: p99 at or below 1 ms)
+LIMIT_S = 0.001
+#: the controller's own request later than this (s): a miss is "controller_late"
+REQUEST_SLACK_S = 0.002
+#: how far before the boundary a stall still counts for a miss (s)
+MISS_LOOKBACK_S = 0.005
+#: two frames are back to back on the line when the second's first byte is stamped
+#: within this (s) of one byte time after the first's last byte
+CHAIN_TOLERANCE_S = 1e-6
+
+HOST_PARTS = ("gateway_busy", "gateway_wake", "gateway_reply", "frame_ahead", "controller_read")
+CAUSES = ("host_stall", "controller_late", *HOST_PARTS, "host", "no_reply")
+
+
+@dataclass(frozen=True, slots=True)
+class Window:
+    """One cycle as the controller saw it (s, monotonic). ``reply_first``/``reply_last``
+    None: no reply came. ``due``: the latest time the reply's last byte may arrive.
+    ``request_late_s``: how much later than planned the request's last byte went out."""
+
+    cycle: int
+    boundary: float
+    request_last: float
+    reply_first: float | None
+    reply_last: float | None
+    due: float
+    request_late_s: float = 0.0
+
+    @property
+    def miss(self) -> bool:
+        return self.reply_last is None or self.reply_last > self.due
+
+
+@dataclass(frozen=True, slots=True)
+class HostTimes:
+    """The host's own times of a cycle (s, monotonic): when its loop last finished a
+    callback before the read (``idle``), the read of the request's last byte, the reply
+    written."""
+
+    idle: float
+    read: float
+    written: float
+
+
+@dataclass(frozen=True, slots=True)
+class Attribution:
+    """One cycle: response (s, None without a reply), stalled time in its window (s), its
+    parts (s), the cause of a response over the limit (else None) and of a miss (else
+    None)."""
+
+    cycle: int
+    response_s: float | None
+    stalled_s: float
+    parts: dict[str, float]
+    cause: str | None
+    miss_cause: str | None
+
+
+def overlap(spans: Sequence[tuple[float, float]], t0: float, t1: float) -> float:
+    """Total time (s) of ``spans`` (sorted by start, may overlap each other) inside
+    [t0, t1], each instant counted once."""
+    total, reach = 0.0, t0
+    for start, end in spans:
+        if start >= t1:
+            break
+        lo, hi = max(start, reach), min(end, t1)
+        if hi > lo:
+            total += hi - lo
+            reach = hi
+    return total
+
+
+def frame_ahead(
+    frames: Sequence[tuple[float, float]], lasts: Sequence[float], reply_first: float,
+    byte_s: float, free_from: float,
+) -> float:  # fmt: skip
+    """How long (s) the reply's first byte waited on the line behind earlier frames: the
+    frames back to back before it, from ``free_from`` (when the reply could have gone) or
+    the first of them, whichever is later. ``lasts``: the frames' last-byte times, sorted
+    (``frames`` in the same order). 0 on an unpaced line (``byte_s`` 0)."""
+    if byte_s <= 0:
+        return 0.0
+    i = bisect.bisect_left(lasts, reply_first - CHAIN_TOLERANCE_S) - 1
+    if i < 0 or abs(lasts[i] + byte_s - reply_first) > CHAIN_TOLERANCE_S:
+        return 0.0
+    start = frames[i][0]
+    while i > 0 and abs(lasts[i - 1] + byte_s - frames[i][0]) <= CHAIN_TOLERANCE_S:
+        i -= 1
+        start = frames[i][0]
+    return max(0.0, reply_first - max(free_from, start - byte_s))
+
+
+def parts_of(w: Window, host: HostTimes | None, ahead_s: float) -> dict[str, float]:
+    """The disjoint parts (s) of ``w``'s response window (module docstring)."""
+    assert w.reply_first is not None
+    response = w.reply_first - w.request_last
+    if host is None:
+        ahead = min(ahead_s, response)
+        return {"frame_ahead": ahead, "host": max(0.0, response - ahead)}
+    busy = min(max(0.0, host.idle - w.request_last), max(0.0, host.read - w.request_last))
+    wake = max(0.0, host.read - w.request_last - busy)
+    reply = max(0.0, host.written - host.read)
+    after = max(0.0, w.reply_first - max(host.written, w.request_last))
+    ahead = min(ahead_s, after)
+    return {
+        "gateway_busy": busy,
+        "gateway_wake": wake,
+        "gateway_reply": reply,
+        "frame_ahead": ahead,
+        "controller_read": after - ahead,
+    }
+
+
+def attribute(
+    w: Window,
+    stalls: Sequence[tuple[float, float]],
+    frames: Sequence[tuple[float, float]],
+    byte_s: float,
+    host: HostTimes | None = None,
+    limit_s: float = LIMIT_S,
+    *,
+    lasts: Sequence[float] | None = None,
+) -> Attribution:
+    """Attribute one cycle (module docstring). ``stalls`` sorted by start; ``frames``
+    every frame the controller received, sorted by last byte (``lasts``: their last-byte
+    times, computed if not given)."""
+    lasts = [f[1] for f in frames] if lasts is None else lasts
+    if w.reply_first is None:
+        stalled = overlap(stalls, w.request_last, w.due)
+        cause = (
+            "host_stall"
+            if stalled > 0
+            else "controller_late"
+            if w.request_late_s > REQUEST_SLACK_S
+            else "no_reply"
+        )
+        return Attribution(w.cycle, None, stalled, {}, None, cause)
+    response = w.reply_first - w.request_last
+    stalled = overlap(stalls, w.request_last, w.reply_first)
+    free_from = host.written if host is not None else w.request_last
+    ahead = frame_ahead(frames, lasts, w.reply_first, byte_s, free_from)
+    parts = parts_of(w, host, ahead)
+    largest = max(parts, key=parts.__getitem__)
+    cause = miss_cause = None
+    if response > limit_s:
+        cause = "host_stall" if stalled >= response - limit_s else largest
+    if w.miss:
+        assert w.reply_last is not None
+        late = w.reply_last - w.due
+        if overlap(stalls, w.boundary - MISS_LOOKBACK_S, w.reply_last) >= late:
+            miss_cause = "host_stall"
+        elif w.request_late_s > REQUEST_SLACK_S:
+            miss_cause = "controller_late"
+        else:
+            miss_cause = largest
+    return Attribution(w.cycle, response, stalled, parts, cause, miss_cause)
+
+
+def attribute_all(
+    windows: Iterable[Window],
+    stalls: Iterable[tuple[float, float]],
+    frames: Iterable[tuple[float, float]],
+    byte_s: float,
+    host: dict[int, HostTimes] | None = None,
+    limit_s: float = LIMIT_S,
+) -> list[Attribution]:
+    """:func:`attribute` for every window; ``host`` maps a window's index in
+    ``windows`` to the host's times of that cycle (missing: unknown)."""
+    stall_spans = sorted(stalls)
+    frame_spans = sorted(frames, key=lambda f: f[1])
+    lasts = [f[1] for f in frame_spans]
+    out = []
+    for i, w in enumerate(windows):
+        times = None if host is None else host.get(i)
+        out.append(attribute(w, stall_spans, frame_spans, byte_s, times, limit_s, lasts=lasts))
+    return out
+
+
+@dataclass
+class Summary:
+    """Percentiles (ms) of the responses over all cycles and over the cycles no stall
+    overlapped (their counts), and the causes of the responses over the limit (misses
+    included) and, apart, of the misses."""
+
+    all_ms: dict[str, float | None]
+    unstalled_ms: dict[str, float | None]
+    cycles: int
+    unstalled: int
+    over_limit: dict[str, int] = field(default_factory=dict)
+    misses: dict[str, int] = field(default_factory=dict)
+
+
+def percentiles_ms(seconds: Sequence[float]) -> dict[str, float | None]:
+    """p50, p99, p99.9 and max of ``seconds``, in ms (None when empty)."""
+    if not seconds:
+        return {"p50": None, "p99": None, "p999": None, "max": None}
+    a = np.asarray(seconds) * 1e3
+    p50, p99, p999 = np.percentile(a, [50, 99, 99.9])
+    return {"p50": float(p50), "p99": float(p99), "p999": float(p999), "max": float(a.max())}
+
+
+def summarize(attributions: Sequence[Attribution]) -> Summary:
+    """The table row's figures of :func:`attribute_all`'s result."""
+    answered = [a for a in attributions if a.response_s is not None]
+    clean = [a.response_s for a in answered if a.stalled_s == 0]
+    s = Summary(
+        percentiles_ms([a.response_s for a in answered]),  # type: ignore[misc]
+        percentiles_ms(clean),  # type: ignore[arg-type]
+        len(attributions),
+        len(clean),
+    )
+    for a in attributions:
+        if a.cause is not None:
+            s.over_limit[a.cause] = s.over_limit.get(a.cause, 0) + 1
+        if a.miss_cause is not None:
+            s.misses[a.miss_cause] = s.misses.get(a.miss_cause, 0) + 1
+    return s

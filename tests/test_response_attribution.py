@@ -1,0 +1,147 @@
+"""Attribution of controller-observed response times, from valter.response_attribution's
+description: synthetic windows, stalls, frames and gateway times (seconds, one clock)."""
+
+from __future__ import annotations
+
+import pytest
+
+from valter.response_attribution import (
+    HostTimes,
+    Window,
+    attribute,
+    attribute_all,
+    overlap,
+    summarize,
+)
+
+MS = 1e-3
+BYTE_9600 = 10 / 9600  # 1.04 ms a byte, 8N1
+T0 = 1000.0  # the request's last byte
+
+
+def window(reply_first_ms: float | None, *, late_ms: float = 0.0, request_late_ms: float = 0.0):
+    """A cycle whose boundary is 20 ms before the request's last byte and whose reply is
+    due 8 ms after it; the reply is 21 bytes long at 9600 baud (or ``late_ms`` late)."""
+    first = None if reply_first_ms is None else T0 + reply_first_ms * MS
+    last = None if first is None else first + 20 * BYTE_9600
+    due = T0 + 30 * MS if not late_ms or last is None else last - late_ms * MS
+    return Window(7, T0 - 20 * MS, T0, first, last, due, request_late_ms * MS)
+
+
+def host(idle_ms: float, read_ms: float, written_ms: float) -> HostTimes:
+    return HostTimes(T0 + idle_ms * MS, T0 + read_ms * MS, T0 + written_ms * MS)
+
+
+def test_a_response_within_a_millisecond_has_no_cause():
+    a = attribute(window(0.8), [], [], BYTE_9600, host(-5, 0.1, 0.5))
+    assert a.cause is None and a.miss_cause is None
+    assert a.response_s == pytest.approx(0.8 * MS)
+
+
+def test_a_stall_as_long_as_the_excess_explains_a_slow_response():
+    stall = [(T0 + 0.5 * MS, T0 + 2.6 * MS)]  # 2.1 ms of a 3 ms response: excess 2 ms
+    a = attribute(window(3.0), stall, [], BYTE_9600, host(-5, 2.7, 2.9))
+    assert a.cause == "host_stall" and a.stalled_s == pytest.approx(2.1 * MS)
+
+
+def test_a_short_stall_does_not_explain_a_slow_reply_path():
+    stall = [(T0 + 0.5 * MS, T0 + 1.0 * MS)]  # 0.5 ms: less than the 2 ms excess
+    a = attribute(window(3.0), stall, [], BYTE_9600, host(-5, 0.2, 2.8))
+    assert a.cause == "gateway_reply"
+    assert a.parts["gateway_reply"] == pytest.approx(2.6 * MS)
+
+
+def test_a_request_that_came_while_the_loop_was_busy():
+    a = attribute(window(2.6), [], [], BYTE_9600, host(2.0, 2.1, 2.3))
+    assert a.cause == "gateway_busy"
+    assert a.parts["gateway_busy"] == pytest.approx(2.0 * MS)
+    assert a.parts["gateway_wake"] == pytest.approx(0.1 * MS)
+
+
+def test_a_loop_that_woke_late_while_idle():
+    a = attribute(window(3.5), [], [], BYTE_9600, host(-3.0, 3.0, 3.2))
+    assert a.cause == "gateway_wake" and a.parts["gateway_busy"] == 0.0
+    assert a.parts["gateway_wake"] == pytest.approx(3.0 * MS)
+
+
+def test_an_ack_queued_ahead_of_the_reply_on_the_paced_line():
+    # the gateway wrote an ACK (8 bytes) just before its reply: the controller stamps the
+    # ACK's bytes one byte time apart, and the reply's first byte one after the ACK's last
+    ack_first = T0 + 0.3 * MS
+    ack = (ack_first, ack_first + 7 * BYTE_9600)
+    reply_first_ms = (ack[1] + BYTE_9600 - T0) / MS
+    earlier = (T0 - 15 * MS, T0 - 10 * MS)  # long over: not ahead
+    a = attribute(window(reply_first_ms), [], [earlier, ack], BYTE_9600, host(-5, 0.2, 0.3))
+    assert a.cause == "frame_ahead"
+    assert a.parts["frame_ahead"] == pytest.approx(reply_first_ms * MS - 0.3 * MS)
+    assert a.parts["controller_read"] == pytest.approx(0.0, abs=1e-9)
+
+
+def test_back_to_back_frames_ahead_count_from_the_first():
+    f1 = (T0 + 0.1 * MS, T0 + 0.1 * MS + 7 * BYTE_9600)
+    f2 = (f1[1] + BYTE_9600, f1[1] + 8 * BYTE_9600)
+    reply_first = f2[1] + BYTE_9600
+    w = window((reply_first - T0) / MS)
+    a = attribute(w, [], [f1, f2], BYTE_9600, None)
+    # without gateway times: from the request's last byte (f1 started before it)
+    assert a.parts["frame_ahead"] == pytest.approx(reply_first - T0)
+    assert a.cause == "frame_ahead" and set(a.parts) == {"frame_ahead", "host"}
+
+
+def test_an_unpaced_line_has_no_frame_ahead():
+    f = (T0 + 0.5 * MS, T0 + 1.9 * MS)
+    a = attribute(window(1.9), [], [f], 0.0, None)
+    assert a.parts["frame_ahead"] == 0.0 and a.cause == "host"
+
+
+def test_a_controller_that_read_late():
+    a = attribute(window(4.0), [], [], BYTE_9600, host(-5, 0.1, 0.4))
+    assert a.cause == "controller_read"
+    assert a.parts["controller_read"] == pytest.approx(3.6 * MS)
+
+
+def test_the_parts_add_up_to_the_window():
+    ack = (T0 + 0.5 * MS, T0 + 0.5 * MS + 7 * BYTE_9600)
+    w = window((ack[1] + BYTE_9600 - T0) / MS)
+    a = attribute(w, [], [ack], BYTE_9600, host(0.3, 0.45, 0.9))
+    assert sum(a.parts.values()) == pytest.approx(w.reply_first - w.request_last)
+
+
+def test_misses_by_cause():
+    # 3 ms late, 4 ms of stall from 5 ms before the boundary on: the host stalled
+    stalled = [(T0 - 24 * MS, T0 - 20 * MS)]
+    a = attribute(window(0.5, late_ms=3.0), stalled, [], BYTE_9600, host(-5, 0.1, 0.3))
+    assert a.miss_cause == "host_stall" and a.cause is None  # a fast first byte
+    # the controller's own request 3 ms later than planned
+    a = attribute(window(0.5, late_ms=3.0, request_late_ms=3.0), [], [], BYTE_9600)
+    assert a.miss_cause == "controller_late"
+    # neither: the largest part of the window
+    a = attribute(window(6.0, late_ms=1.0), [], [], BYTE_9600, host(-5, 0.1, 5.5))
+    assert a.miss_cause == "gateway_reply" and a.cause == "gateway_reply"
+    # no reply at all
+    assert attribute(window(None), [], [], BYTE_9600).miss_cause == "no_reply"
+    gap = [(T0 + 5 * MS, T0 + 9 * MS)]
+    assert attribute(window(None), gap, [], BYTE_9600).miss_cause == "host_stall"
+
+
+def test_overlap_counts_each_instant_once():
+    spans = [(0.0, 2.0), (1.0, 3.0), (5.0, 6.0)]
+    assert overlap(spans, 0.5, 5.5) == pytest.approx(3.0)
+    assert overlap(spans, 3.0, 5.0) == 0.0
+
+
+def test_summary_over_all_cycles_and_over_those_no_stall_overlapped():
+    windows = [window(0.5) for _ in range(98)] + [window(3.0), window(4.0)]
+    stalls = []  # one stall over the 3 ms response only
+    hosts = {i: host(-5, 0.1, 0.3) for i in range(100)}
+    # shift the 99th cycle in time so that a stall can overlap it alone
+    windows[98] = Window(98, T0 + 1.0 - 20 * MS, T0 + 1.0, T0 + 1.003, T0 + 1.0242, T0 + 1.03)
+    hosts[98] = HostTimes(T0 + 0.995, T0 + 1.0001, T0 + 1.0003)
+    stalls.append((T0 + 1.0005, T0 + 1.0029))
+    found = attribute_all(windows, stalls, [], BYTE_9600, hosts)
+    s = summarize(found)
+    assert s.cycles == 100 and s.unstalled == 99
+    assert s.all_ms["max"] == pytest.approx(4.0) and s.unstalled_ms["max"] == pytest.approx(4.0)
+    assert s.all_ms["p50"] == pytest.approx(0.5)
+    assert s.over_limit == {"host_stall": 1, "controller_read": 1}
+    assert s.misses == {}
