@@ -47,6 +47,7 @@ from bench.gateway_rig import (
 )
 from bench.pty_floor import round_trips
 from valter.response_attribution import (
+    HOST_PARTS,
     HostTimes,
     Summary,
     Window,
@@ -193,6 +194,14 @@ def _attribution_row(label: str, view: dict, a: Summary) -> str:
     )
 
 
+def _parts_row(label: str, a: Summary) -> str:
+    cells = " | ".join(
+        f"{_ms(a.parts_ms[k]['p50'])} / {_ms(a.parts_ms[k]['p99'])}" if k in a.parts_ms else "-"
+        for k in HOST_PARTS
+    )
+    return f"| {label} | {cells} |"
+
+
 def run(quick: bool) -> str:
     seconds = float(os.environ.get("BENCH_GATEWAY_SECONDS", "10" if quick else "60"))
     rt = realtime_flags()
@@ -213,6 +222,15 @@ def run(quick: bool) -> str:
         "p99 | p99.9 | over 1 ms, by cause | misses, by cause | stalls by CPU |",
         "|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
+    table3 = [
+        "",
+        "",
+        "The parts of the window, p50 / p99 ms over all cycles (each part's own percentiles: "
+        "they do not add up).",
+        "",
+        f"| run | {' | '.join(HOST_PARTS)} |",
+        f"|---|{'---|' * len(HOST_PARTS)}",
+    ]
     monitors = ""
     with tempfile.TemporaryDirectory() as tmp:
         for label, baud, cycle_s, paced in RUNS:
@@ -220,6 +238,7 @@ def run(quick: bool) -> str:
             view, gw, found = run_one(Path(tmp), baud, cycle_s, paced, seconds, rt)
             rows.append(_row(label, view, gw))
             table2.append(_attribution_row(label, view, found))
+            table3.append(_parts_row(label, found))
             monitors = view["monitors"]
     floor = [
         "",
@@ -259,4 +278,5 @@ def run(quick: bool) -> str:
         "controller_read (reply written to its first byte read by the controller: the "
         "pty's hand-over and the controller's wake-up)."
     )
-    return "\n".join(rows) + note + "\n".join(table2) + causes + "\n".join(floor)
+    tables = "\n".join(table2) + causes + "\n".join(table3)
+    return "\n".join(rows) + note + tables + "\n".join(floor)

@@ -56,6 +56,14 @@ INBOX_DRAIN = 256
 SAMPLE_POLL_S = 0.005
 SAMPLE_POLL_IDLE_S = 0.05
 SAMPLE_WAIT_POLL_S = 0.0005
+#: under SCHED_FIFO, how long the loop sleeps after writing a reply before its slack work
+#: (s): on a pty the reply's bytes reach the controller through kernel work (the tty
+#: flip buffer's kworker, a normal-priority thread) that is often woken on the writer's
+#: CPU, and a SCHED_FIFO thread that keeps computing holds it off for as long
+#: (``python -m bench.pty_floor --priority 50 --busy-after-ms 2``: the reply's first byte
+#: p50 2.1-2.3 ms; with ``--idle-after-ms 0.2``: 0.13-0.21 ms). A blocking sleep, since
+#: uvloop's timers have a 1 ms grain.
+AFTER_REPLY_IDLE_S = 0.0002
 
 
 class Gateway(Dispatch):
@@ -92,6 +100,7 @@ class Gateway(Dispatch):
         self._gc = GarbageCollection()
         self._started_mono = time.monotonic()
         self._max_age_ns = int(config.max_age_ms * 1e6)
+        self._after_reply_s = AFTER_REPLY_IDLE_S if config.realtime_priority > 0 else 0.0
 
     # --- life cycle ------------------------------------------------------------------
     async def run(self) -> int:
@@ -260,6 +269,8 @@ class Gateway(Dispatch):
             self.transport.write(wire)
         record.written_ns = time.monotonic_ns()
         record.cpu_ns = time.thread_time_ns() - cpu_ns
+        if self._after_reply_s:
+            time.sleep(self._after_reply_s)  # the CPU to the pty's work carrying the reply
         self._records.append(record)
         self.slack.add(self.path.prepare_next, self._account, self._drain, self._gc.collect)
         if self.timing is not None:

@@ -145,3 +145,4 @@ def test_summary_over_all_cycles_and_over_those_no_stall_overlapped():
     assert s.all_ms["p50"] == pytest.approx(0.5)
     assert s.over_limit == {"host_stall": 1, "controller_read": 1}
     assert s.misses == {}
+    assert s.parts_ms["gateway_reply"]["p50"] == pytest.approx(0.2)

@@ -232,6 +232,8 @@ class Summary:
     unstalled: int
     over_limit: dict[str, int] = field(default_factory=dict)
     misses: dict[str, int] = field(default_factory=dict)
+    #: percentiles (ms) of each part over the answered cycles
+    parts_ms: dict[str, dict[str, float | None]] = field(default_factory=dict)
 
 
 def percentiles_ms(seconds: Sequence[float]) -> dict[str, float | None]:
@@ -253,6 +255,8 @@ def summarize(attributions: Sequence[Attribution]) -> Summary:
         len(attributions),
         len(clean),
     )
+    names = dict.fromkeys(k for a in answered for k in a.parts)
+    s.parts_ms = {k: percentiles_ms([a.parts.get(k, 0.0) for a in answered]) for k in names}
     for a in attributions:
         if a.cause is not None:
             s.over_limit[a.cause] = s.over_limit.get(a.cause, 0) + 1
