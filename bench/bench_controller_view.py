@@ -76,7 +76,9 @@ def attribution(role, timing_log: Path) -> tuple[Summary, str]:
 
     b, t = role.budget, role.cycle_s
     by_cycle = {
-        e["cycle"]: HostTimes(e["idle_ns"] / 1e9, e["read_ns"] / 1e9, e["written_ns"] / 1e9)
+        e["cycle"]: HostTimes(
+            e["idle_ns"] / 1e9, e["read_ns"] / 1e9, e["written_ns"] / 1e9, e["idle_after"]
+        )
         for e in (read_timing_log(timing_log) if timing_log.exists() else [])
     }
     windows, host = [], {}
@@ -186,11 +188,14 @@ def _causes(counts: dict[str, int]) -> str:
 
 def _attribution_row(label: str, view: dict, a: Summary) -> str:
     p, q = a.all_ms, a.unstalled_ms
+    over = _causes(a.over_limit)
+    if a.busy_with:
+        over += f" (gateway busy after: {_causes(a.busy_with)})"
     stalls = ", ".join(f"CPU {c}: {n}" for c, n in view["stalls_by_cpu"].items())
     return (
         f"| {label} | {a.cycles} | {a.unstalled} | {_ms(p['p50'])} | {_ms(p['p99'])} | "
         f"{_ms(p['p999'])} | {_ms(q['p50'])} | {_ms(q['p99'])} | {_ms(q['p999'])} | "
-        f"{_causes(a.over_limit)} | {_causes(a.misses)} | {stalls} |"
+        f"{over} | {_causes(a.misses)} | {stalls} |"
     )
 
 

@@ -86,8 +86,9 @@ class Gateway(Dispatch):
         self._backoff = Backoff(config.reopen_initial_s, config.reopen_max_s)
         self._loop: asyncio.AbstractEventLoop | None = None
         self.slack = Slack(lambda f: self._loop.call_soon(self._timed, f))
-        # --timing-log: when the loop last finished a callback, and its value at the read
+        # --timing-log: when the loop last finished a callback and which, and both at the read
         self._idle_ns = self._read_idle_ns = 0
+        self._idle_after = self._read_idle_after = ""
         self.timing = TimingLog(config.timing_log) if config.timing_log else None
         self._stop: asyncio.Event | None = None
         self._alter_ended: asyncio.Event | None = None
@@ -219,22 +220,24 @@ class Gateway(Dispatch):
             self.handle(self.session.tick(time.monotonic()), time.monotonic_ns())
         finally:
             self._flush()  # the link's ACK/NAK and its timers, whatever happened
-            self._idle_ns = time.monotonic_ns()
+            self._idle_ns, self._idle_after = time.monotonic_ns(), "link_timer"
 
     def _on_data(self, data: bytes, read_ns: int) -> None:
-        self._read_idle_ns = self._idle_ns
+        self._read_idle_ns, self._read_idle_after = self._idle_ns, self._idle_after
         try:
             self.handle(self.session.feed(data, read_ns / 1e9), read_ns)
         finally:
             self._flush()
-            self._idle_ns = time.monotonic_ns()
+            self._idle_ns, self._idle_after = time.monotonic_ns(), "read"
 
     def _timed(self, work) -> None:
-        """Run a slack item, noting when the loop is free again (--timing-log)."""
+        """Run a slack item, noting when the loop is free again and after what
+        (--timing-log)."""
+        name = self.slack.next_name()
         try:
             work()
         finally:
-            self._idle_ns = time.monotonic_ns()
+            self._idle_ns, self._idle_after = time.monotonic_ns(), name or "slack"
 
     # --- the reply path --------------------------------------------------------------
     def on_request(self, request: CycleRequest, read_ns: int) -> None:
@@ -274,7 +277,10 @@ class Gateway(Dispatch):
         self._records.append(record)
         self.slack.add(self.path.prepare_next, self._account, self._drain, self._gc.collect)
         if self.timing is not None:
-            self.timing.add(request.cycle, self._read_idle_ns, read_ns, record.written_ns)
+            self.timing.add(
+                request.cycle, self._read_idle_ns, read_ns, record.written_ns,
+                self._read_idle_after,
+            )  # fmt: skip
             self.slack.add(self.timing.flush)
 
     def _answer_now(
@@ -318,7 +324,7 @@ class Gateway(Dispatch):
         if not self._stop.is_set():
             idle = self.session.alter is None
             self._loop.call_later(SAMPLE_POLL_IDLE_S if idle else SAMPLE_POLL_S, self._sample_tick)
-        self._idle_ns = time.monotonic_ns()
+        self._idle_ns, self._idle_after = time.monotonic_ns(), "sample_tick"
 
     def on_session_dropped(self) -> None:
         self.wait.cancel()

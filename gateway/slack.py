@@ -94,6 +94,10 @@ class Slack:
     def pending(self) -> int:
         return len(self._queue)
 
+    def next_name(self) -> str | None:
+        """The name of the item :meth:`run_one` will run next (None: nothing queued)."""
+        return getattr(self._queue[0], "__name__", None) if self._queue else None
+
     def run_one(self) -> None:
         """Run the next item (the loop calls this; tests and benches may too)."""
         self._scheduled = False

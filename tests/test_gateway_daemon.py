@@ -259,6 +259,8 @@ def test_wall_clock_session_recovery_shutdown_and_replay(rig):
     times = read_timing_log(timing)
     assert [t["cycle"] for t in times] == [*range(40), *range(100, 110)]
     assert all(0 < t["idle_ns"] <= t["read_ns"] < t["written_ns"] for t in times)
+    slack = summary["loop_slice_max_ms_by_work"]  # the slack items by name
+    assert {t["idle_after"] for t in times} <= {"read", "link_timer", "sample_tick", *slack}
     rec = read_recording(record)
     assert not rec.truncated
     events = [m.data["kind"] for m in rec.topic("/gateway/event")]

@@ -52,8 +52,10 @@ def test_a_short_stall_does_not_explain_a_slow_reply_path():
 
 
 def test_a_request_that_came_while_the_loop_was_busy():
-    a = attribute(window(2.6), [], [], BYTE_9600, host(2.0, 2.1, 2.3))
-    assert a.cause == "gateway_busy"
+    busy = HostTimes(T0 + 2.0 * MS, T0 + 2.1 * MS, T0 + 2.3 * MS, "prepare_next")
+    a = attribute(window(2.6), [], [], BYTE_9600, busy)
+    assert a.cause == "gateway_busy" and a.busy_with == "prepare_next"
+    assert summarize([a]).busy_with == {"prepare_next": 1}
     assert a.parts["gateway_busy"] == pytest.approx(2.0 * MS)
     assert a.parts["gateway_wake"] == pytest.approx(0.1 * MS)
 

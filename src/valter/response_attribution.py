@@ -78,12 +78,13 @@ class Window:
 @dataclass(frozen=True, slots=True)
 class HostTimes:
     """The host's own times of a cycle (s, monotonic): when its loop last finished a
-    callback before the read (``idle``), the read of the request's last byte, the reply
-    written."""
+    callback before the read (``idle``; ``idle_after``: which callback), the read of the
+    request's last byte, the reply written."""
 
     idle: float
     read: float
     written: float
+    idle_after: str = ""
 
 
 @dataclass(frozen=True, slots=True)
@@ -98,6 +99,7 @@ class Attribution:
     parts: dict[str, float]
     cause: str | None
     miss_cause: str | None
+    busy_with: str = ""
 
 
 def overlap(spans: Sequence[tuple[float, float]], t0: float, t1: float) -> float:
@@ -197,7 +199,8 @@ def attribute(
             miss_cause = "controller_late"
         else:
             miss_cause = largest
-    return Attribution(w.cycle, response, stalled, parts, cause, miss_cause)
+    busy_with = host.idle_after if host is not None and parts.get("gateway_busy") else ""
+    return Attribution(w.cycle, response, stalled, parts, cause, miss_cause, busy_with)
 
 
 def attribute_all(
@@ -224,7 +227,8 @@ def attribute_all(
 class Summary:
     """Percentiles (ms) of the responses over all cycles and over the cycles no stall
     overlapped (their counts), and the causes of the responses over the limit (misses
-    included) and, apart, of the misses."""
+    included) and, apart, of the misses; of the responses over the limit put down to
+    ``gateway_busy``, what the loop was busy with (:attr:`HostTimes.idle_after`)."""
 
     all_ms: dict[str, float | None]
     unstalled_ms: dict[str, float | None]
@@ -234,6 +238,7 @@ class Summary:
     misses: dict[str, int] = field(default_factory=dict)
     #: percentiles (ms) of each part over the answered cycles
     parts_ms: dict[str, dict[str, float | None]] = field(default_factory=dict)
+    busy_with: dict[str, int] = field(default_factory=dict)
 
 
 def percentiles_ms(seconds: Sequence[float]) -> dict[str, float | None]:
@@ -260,6 +265,8 @@ def summarize(attributions: Sequence[Attribution]) -> Summary:
     for a in attributions:
         if a.cause is not None:
             s.over_limit[a.cause] = s.over_limit.get(a.cause, 0) + 1
+        if a.cause == "gateway_busy":
+            s.busy_with[a.busy_with] = s.busy_with.get(a.busy_with, 0) + 1
         if a.miss_cause is not None:
             s.misses[a.miss_cause] = s.misses.get(a.miss_cause, 0) + 1
     return s
