@@ -68,6 +68,12 @@ MONITOR_PRIORITY = RT_PRIORITY + 2
 STALL_THRESHOLD_S = 0.0015
 
 
+def _kind(item) -> str:
+    """ACK, NAK, REP, ... for a control frame; the message's class for a message."""
+    kind = getattr(item, "type", None)
+    return getattr(kind, "name", None) or type(item).__name__
+
+
 def attribution(role, timing_log: Path) -> tuple[Summary, str]:
     """The attribution of every cycle of ``role``'s session (valter.response_attribution)
     with the gateway's timing log; returns the summary and the stall monitors' scheduling."""
@@ -91,7 +97,8 @@ def attribution(role, timing_log: Path) -> tuple[Summary, str]:
         if c.cycle in by_cycle:
             host[len(windows) - 1] = by_cycle[c.cycle]
     stalls = [(s.start_ns / 1e9, s.end_ns / 1e9) for s in role.stalls.stalls()]
-    frames = [(r.first, r.last) for r in role.inbox] + [(r.first, r.last) for r in role.controls]
+    frames = [(r.first, r.last, _kind(r.message)) for r in role.inbox]
+    frames += [(r.first, r.last, _kind(r.item)) for r in role.controls]
     found = attribute_all(windows, stalls, frames, role.line.byte_s, host)
     return summarize(found), role.stalls.scheduling
 
@@ -191,6 +198,8 @@ def _attribution_row(label: str, view: dict, a: Summary) -> str:
     over = _causes(a.over_limit)
     if a.busy_with:
         over += f" (gateway busy after: {_causes(a.busy_with)})"
+    if a.behind:
+        over += f" (frame ahead: {_causes(a.behind)})"
     stalls = ", ".join(f"CPU {c}: {n}" for c, n in view["stalls_by_cpu"].items())
     return (
         f"| {label} | {a.cycles} | {a.unstalled} | {_ms(p['p50'])} | {_ms(p['p99'])} | "

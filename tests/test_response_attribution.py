@@ -70,11 +70,12 @@ def test_an_ack_queued_ahead_of_the_reply_on_the_paced_line():
     # the gateway wrote an ACK (8 bytes) just before its reply: the controller stamps the
     # ACK's bytes one byte time apart, and the reply's first byte one after the ACK's last
     ack_first = T0 + 0.3 * MS
-    ack = (ack_first, ack_first + 7 * BYTE_9600)
+    ack = (ack_first, ack_first + 7 * BYTE_9600, "ACK")
     reply_first_ms = (ack[1] + BYTE_9600 - T0) / MS
     earlier = (T0 - 15 * MS, T0 - 10 * MS)  # long over: not ahead
     a = attribute(window(reply_first_ms), [], [earlier, ack], BYTE_9600, host(-5, 0.2, 0.3))
-    assert a.cause == "frame_ahead"
+    assert a.cause == "frame_ahead" and a.behind == "ACK"
+    assert summarize([a]).behind == {"ACK": 1}
     assert a.parts["frame_ahead"] == pytest.approx(reply_first_ms * MS - 0.3 * MS)
     assert a.parts["controller_read"] == pytest.approx(0.0, abs=1e-9)
 

@@ -30,8 +30,9 @@ one cause, the first that applies:
    :data:`REQUEST_SLACK_S` after it planned to.
 3. otherwise the largest part of the window (for a missing reply: ``no_reply``).
 
-Stall spans and frame spans are (start, end) pairs in seconds; a frame span is the line
-times of its first and last byte (valter.conformance.line.Rx).
+Stall spans are (start, end) pairs in seconds; a frame is (first, last[, kind]): the line
+times of its first and last byte (valter.conformance.line.Rx) and optionally what it was
+(``ACK``, ``ALTER_DATA``, ...), which the summary counts for ``frame_ahead``.
 """
 
 from __future__ import annotations
@@ -100,6 +101,7 @@ class Attribution:
     cause: str | None
     miss_cause: str | None
     busy_with: str = ""
+    behind: str = ""  # the kind of the frame the reply waited behind, if any
 
 
 def overlap(spans: Sequence[tuple[float, float]], t0: float, t1: float) -> float:
@@ -117,23 +119,25 @@ def overlap(spans: Sequence[tuple[float, float]], t0: float, t1: float) -> float
 
 
 def frame_ahead(
-    frames: Sequence[tuple[float, float]], lasts: Sequence[float], reply_first: float,
-    byte_s: float, free_from: float,
-) -> float:  # fmt: skip
+    frames: Sequence[tuple], lasts: Sequence[float], reply_first: float, byte_s: float,
+    free_from: float,
+) -> tuple[float, str]:  # fmt: skip
     """How long (s) the reply's first byte waited on the line behind earlier frames: the
     frames back to back before it, from ``free_from`` (when the reply could have gone) or
-    the first of them, whichever is later. ``lasts``: the frames' last-byte times, sorted
-    (``frames`` in the same order). 0 on an unpaced line (``byte_s`` 0)."""
+    the first of them, whichever is later; and the kind of the frame just before it (a
+    frame's optional third item, e.g. ``ACK``). ``lasts``: the frames' last-byte times,
+    sorted (``frames`` in the same order). (0, "") on an unpaced line (``byte_s`` 0)."""
     if byte_s <= 0:
-        return 0.0
+        return 0.0, ""
     i = bisect.bisect_left(lasts, reply_first - CHAIN_TOLERANCE_S) - 1
     if i < 0 or abs(lasts[i] + byte_s - reply_first) > CHAIN_TOLERANCE_S:
-        return 0.0
+        return 0.0, ""
+    kind = str(frames[i][2]) if len(frames[i]) > 2 else ""
     start = frames[i][0]
     while i > 0 and abs(lasts[i - 1] + byte_s - frames[i][0]) <= CHAIN_TOLERANCE_S:
         i -= 1
         start = frames[i][0]
-    return max(0.0, reply_first - max(free_from, start - byte_s))
+    return max(0.0, reply_first - max(free_from, start - byte_s)), kind
 
 
 def parts_of(w: Window, host: HostTimes | None, ahead_s: float) -> dict[str, float]:
@@ -160,7 +164,7 @@ def parts_of(w: Window, host: HostTimes | None, ahead_s: float) -> dict[str, flo
 def attribute(
     w: Window,
     stalls: Sequence[tuple[float, float]],
-    frames: Sequence[tuple[float, float]],
+    frames: Sequence[tuple],
     byte_s: float,
     host: HostTimes | None = None,
     limit_s: float = LIMIT_S,
@@ -184,7 +188,7 @@ def attribute(
     response = w.reply_first - w.request_last
     stalled = overlap(stalls, w.request_last, w.reply_first)
     free_from = host.written if host is not None else w.request_last
-    ahead = frame_ahead(frames, lasts, w.reply_first, byte_s, free_from)
+    ahead, ahead_kind = frame_ahead(frames, lasts, w.reply_first, byte_s, free_from)
     parts = parts_of(w, host, ahead)
     largest = max(parts, key=parts.__getitem__)
     cause = miss_cause = None
@@ -200,13 +204,13 @@ def attribute(
         else:
             miss_cause = largest
     busy_with = host.idle_after if host is not None and parts.get("gateway_busy") else ""
-    return Attribution(w.cycle, response, stalled, parts, cause, miss_cause, busy_with)
+    return Attribution(w.cycle, response, stalled, parts, cause, miss_cause, busy_with, ahead_kind)
 
 
 def attribute_all(
     windows: Iterable[Window],
     stalls: Iterable[tuple[float, float]],
-    frames: Iterable[tuple[float, float]],
+    frames: Iterable[tuple],
     byte_s: float,
     host: dict[int, HostTimes] | None = None,
     limit_s: float = LIMIT_S,
@@ -228,7 +232,8 @@ class Summary:
     """Percentiles (ms) of the responses over all cycles and over the cycles no stall
     overlapped (their counts), and the causes of the responses over the limit (misses
     included) and, apart, of the misses; of the responses over the limit put down to
-    ``gateway_busy``, what the loop was busy with (:attr:`HostTimes.idle_after`)."""
+    ``gateway_busy``, what the loop was busy with (:attr:`HostTimes.idle_after`), and of
+    those put down to ``frame_ahead``, the kind of frame they waited behind."""
 
     all_ms: dict[str, float | None]
     unstalled_ms: dict[str, float | None]
@@ -239,6 +244,7 @@ class Summary:
     #: percentiles (ms) of each part over the answered cycles
     parts_ms: dict[str, dict[str, float | None]] = field(default_factory=dict)
     busy_with: dict[str, int] = field(default_factory=dict)
+    behind: dict[str, int] = field(default_factory=dict)
 
 
 def percentiles_ms(seconds: Sequence[float]) -> dict[str, float | None]:
@@ -267,6 +273,8 @@ def summarize(attributions: Sequence[Attribution]) -> Summary:
             s.over_limit[a.cause] = s.over_limit.get(a.cause, 0) + 1
         if a.cause == "gateway_busy":
             s.busy_with[a.busy_with] = s.busy_with.get(a.busy_with, 0) + 1
+        if a.cause == "frame_ahead":
+            s.behind[a.behind] = s.behind.get(a.behind, 0) + 1
         if a.miss_cause is not None:
             s.misses[a.miss_cause] = s.misses.get(a.miss_cause, 0) + 1
     return s
