@@ -7,6 +7,7 @@ import pytest
 
 from valter.response_attribution import (
     HostTimes,
+    Spans,
     Window,
     attribute,
     attribute_all,
@@ -131,6 +132,9 @@ def test_overlap_counts_each_instant_once():
     spans = [(0.0, 2.0), (1.0, 3.0), (5.0, 6.0)]
     assert overlap(spans, 0.5, 5.5) == pytest.approx(3.0)
     assert overlap(spans, 3.0, 5.0) == 0.0
+    fast = Spans(reversed(spans))  # sorted, and skips spans that end too early
+    for t0, t1 in [(0.5, 5.5), (3.0, 5.0), (2.5, 5.2), (-1.0, 0.5), (5.9, 9.0)]:
+        assert fast.overlap(t0, t1) == pytest.approx(overlap(spans, t0, t1))
 
 
 def test_summary_over_all_cycles_and_over_those_no_stall_overlapped():

@@ -104,11 +104,12 @@ class Attribution:
     behind: str = ""  # the kind of the frame the reply waited behind, if any
 
 
-def overlap(spans: Sequence[tuple[float, float]], t0: float, t1: float) -> float:
+def overlap(spans: Sequence[tuple[float, float]], t0: float, t1: float, first: int = 0) -> float:
     """Total time (s) of ``spans`` (sorted by start, may overlap each other) inside
-    [t0, t1], each instant counted once."""
+    [t0, t1], each instant counted once; ``first``: the index to start looking at."""
     total, reach = 0.0, t0
-    for start, end in spans:
+    for k in range(first, len(spans)):
+        start, end = spans[k]
         if start >= t1:
             break
         lo, hi = max(start, reach), min(end, t1)
@@ -116,6 +117,21 @@ def overlap(spans: Sequence[tuple[float, float]], t0: float, t1: float) -> float
             total += hi - lo
             reach = hi
     return total
+
+
+class Spans:
+    """Stall spans sorted by start, with an overlap query that skips the spans that end
+    too early (a 10-minute run has thousands of stalls and 150 000 cycles)."""
+
+    def __init__(self, spans: Iterable[tuple[float, float]]) -> None:
+        self.spans = sorted(spans)
+        self._starts = [a for a, _ in self.spans]
+        self._longest = max((b - a for a, b in self.spans), default=0.0)
+
+    def overlap(self, t0: float, t1: float) -> float:
+        """:func:`overlap` of the spans with [t0, t1] (s)."""
+        first = bisect.bisect_left(self._starts, t0 - self._longest)
+        return overlap(self.spans, t0, t1, first)
 
 
 def frame_ahead(
@@ -163,7 +179,7 @@ def parts_of(w: Window, host: HostTimes | None, ahead_s: float) -> dict[str, flo
 
 def attribute(
     w: Window,
-    stalls: Sequence[tuple[float, float]],
+    stalls: Spans | Sequence[tuple[float, float]],
     frames: Sequence[tuple],
     byte_s: float,
     host: HostTimes | None = None,
@@ -171,12 +187,14 @@ def attribute(
     *,
     lasts: Sequence[float] | None = None,
 ) -> Attribution:
-    """Attribute one cycle (module docstring). ``stalls`` sorted by start; ``frames``
+    """Attribute one cycle (module docstring). ``stalls``: stall spans; ``frames``
     every frame the controller received, sorted by last byte (``lasts``: their last-byte
     times, computed if not given)."""
     lasts = [f[1] for f in frames] if lasts is None else lasts
+    if not isinstance(stalls, Spans):
+        stalls = Spans(stalls)
     if w.reply_first is None:
-        stalled = overlap(stalls, w.request_last, w.due)
+        stalled = stalls.overlap(w.request_last, w.due)
         cause = (
             "host_stall"
             if stalled > 0
@@ -186,7 +204,7 @@ def attribute(
         )
         return Attribution(w.cycle, None, stalled, {}, None, cause)
     response = w.reply_first - w.request_last
-    stalled = overlap(stalls, w.request_last, w.reply_first)
+    stalled = stalls.overlap(w.request_last, w.reply_first)
     free_from = host.written if host is not None else w.request_last
     ahead, ahead_kind = frame_ahead(frames, lasts, w.reply_first, byte_s, free_from)
     parts = parts_of(w, host, ahead)
@@ -197,7 +215,7 @@ def attribute(
     if w.miss:
         assert w.reply_last is not None
         late = w.reply_last - w.due
-        if overlap(stalls, w.boundary - MISS_LOOKBACK_S, w.reply_last) >= late:
+        if stalls.overlap(w.boundary - MISS_LOOKBACK_S, w.reply_last) >= late:
             miss_cause = "host_stall"
         elif w.request_late_s > REQUEST_SLACK_S:
             miss_cause = "controller_late"
@@ -217,7 +235,7 @@ def attribute_all(
 ) -> list[Attribution]:
     """:func:`attribute` for every window; ``host`` maps a window's index in
     ``windows`` to the host's times of that cycle (missing: unknown)."""
-    stall_spans = sorted(stalls)
+    stall_spans = Spans(stalls)
     frame_spans = sorted(frames, key=lambda f: f[1])
     lasts = [f[1] for f in frame_spans]
     out = []
