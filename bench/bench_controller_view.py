@@ -18,8 +18,10 @@ cycle (``--timing-log``: its loop busy when the byte came, its wake-up, its repl
 and the line's (a frame queued ahead of the reply), and each response over 1 ms and each
 miss gets one cause; percentiles are given over all cycles and over the cycles no stall
 overlapped, with what the gateway's loop was busy with and which frame a reply waited
-behind. A third table gives each part's p50 and p99. With SCHED_FIFO allowed, the gateway runs at priority
-50 and the suite's controller one above it (as in bench_gateway). The gateway corrects
+behind. A third table gives each part's p50 and p99.
+
+With SCHED_FIFO allowed, the gateway runs at priority 50, the suite's controller one above
+it and the stall monitors one above that (as in bench_gateway). The gateway corrects
 (the default) on ultrasound samples published at 1 kHz by a separate process, and records
 to MCAP.
 

@@ -38,7 +38,7 @@ from gateway.records import CycleRecord
 from gateway.reply import ReplyPath
 from gateway.safety import SampleGate
 from gateway.slack import SLICE_BUDGET_NS, GarbageCollection, Slack
-from gateway.timing_log import TimingLog
+from gateway.timing_log import LoopTimes
 from gateway.transport import Backoff, SerialTransport
 from valter import realtime
 from valter.protocol import CycleRequest
@@ -56,14 +56,6 @@ INBOX_DRAIN = 256
 SAMPLE_POLL_S = 0.005
 SAMPLE_POLL_IDLE_S = 0.05
 SAMPLE_WAIT_POLL_S = 0.0005
-#: under SCHED_FIFO, how long the loop sleeps after writing a reply before its slack work
-#: (s): on a pty the reply's bytes reach the controller through kernel work (the tty
-#: flip buffer's kworker, a normal-priority thread) that is often woken on the writer's
-#: CPU, and a SCHED_FIFO thread that keeps computing holds it off for as long
-#: (``python -m bench.pty_floor --priority 50 --busy-after-ms 2``: the reply's first byte
-#: p50 2.1-2.3 ms; with ``--idle-after-ms 0.2``: 0.13-0.21 ms). A blocking sleep, since
-#: uvloop's timers have a 1 ms grain.
-AFTER_REPLY_IDLE_S = 0.0002
 
 
 class Gateway(Dispatch):
@@ -85,11 +77,8 @@ class Gateway(Dispatch):
         self._connecting: asyncio.Task | None = None
         self._backoff = Backoff(config.reopen_initial_s, config.reopen_max_s)
         self._loop: asyncio.AbstractEventLoop | None = None
-        self.slack = Slack(lambda f: self._loop.call_soon(self._timed, f))
-        # --timing-log: when the loop last finished a callback and which, and both at the read
-        self._idle_ns = self._read_idle_ns = 0
-        self._idle_after = self._read_idle_after = ""
-        self.timing = TimingLog(config.timing_log) if config.timing_log else None
+        self.slack = Slack(lambda f: self._loop.call_soon(self.times.run, self.slack, f))
+        self.times = LoopTimes.of(config.timing_log, config.realtime_priority, self.slack)
         self._stop: asyncio.Event | None = None
         self._alter_ended: asyncio.Event | None = None
         self._timer: asyncio.TimerHandle | None = None
@@ -101,7 +90,6 @@ class Gateway(Dispatch):
         self._gc = GarbageCollection()
         self._started_mono = time.monotonic()
         self._max_age_ns = int(config.max_age_ms * 1e6)
-        self._after_reply_s = AFTER_REPLY_IDLE_S if config.realtime_priority > 0 else 0.0
 
     # --- life cycle ------------------------------------------------------------------
     async def run(self) -> int:
@@ -161,8 +149,7 @@ class Gateway(Dispatch):
         if self._zenoh is not None:
             self._zenoh.close()
         self.stall.stop()
-        if self.timing is not None:
-            self.timing.close()
+        self.times.close()
         self.books.close(self.summary())
 
     # --- the port --------------------------------------------------------------------
@@ -173,8 +160,9 @@ class Gateway(Dispatch):
         while True:
             try:
                 self.transport = SerialTransport(
-                    self._loop, self.config.port, self.config.baud, self._on_data, self._on_lost
-                )
+                    self._loop, self.config.port, self.config.baud,
+                    self.times.reader(self._on_data), self._on_lost,
+                )  # fmt: skip
                 break
             except OSError as exc:  # valter.line.LineError: absent or refused, may come back
                 self.books.count("port_open_failures")
@@ -212,7 +200,8 @@ class Gateway(Dispatch):
             self._timer.cancel()
             self._timer = None
         if due is not None and self._loop is not None:
-            self._timer = self._loop.call_later(max(0.0, due - time.monotonic()), self._tick)
+            wait_s = max(0.0, due - time.monotonic())
+            self._timer = self._loop.call_later(wait_s, self.times.timed, "link_timer", self._tick)
 
     def _tick(self) -> None:
         self._timer = None
@@ -220,24 +209,12 @@ class Gateway(Dispatch):
             self.handle(self.session.tick(time.monotonic()), time.monotonic_ns())
         finally:
             self._flush()  # the link's ACK/NAK and its timers, whatever happened
-            self._idle_ns, self._idle_after = time.monotonic_ns(), "link_timer"
 
     def _on_data(self, data: bytes, read_ns: int) -> None:
-        self._read_idle_ns, self._read_idle_after = self._idle_ns, self._idle_after
         try:
             self.handle(self.session.feed(data, read_ns / 1e9), read_ns)
         finally:
             self._flush()
-            self._idle_ns, self._idle_after = time.monotonic_ns(), "read"
-
-    def _timed(self, work) -> None:
-        """Run a slack item, noting when the loop is free again and after what
-        (--timing-log)."""
-        name = self.slack.next_name()
-        try:
-            work()
-        finally:
-            self._idle_ns, self._idle_after = time.monotonic_ns(), name or "slack"
 
     # --- the reply path --------------------------------------------------------------
     def on_request(self, request: CycleRequest, read_ns: int) -> None:
@@ -272,16 +249,9 @@ class Gateway(Dispatch):
             self.transport.write(wire)
         record.written_ns = time.monotonic_ns()
         record.cpu_ns = time.thread_time_ns() - cpu_ns
-        if self._after_reply_s:
-            time.sleep(self._after_reply_s)  # the CPU to the pty's work carrying the reply
         self._records.append(record)
         self.slack.add(self.path.prepare_next, self._account, self._drain, self._gc.collect)
-        if self.timing is not None:
-            self.timing.add(
-                request.cycle, self._read_idle_ns, read_ns, record.written_ns,
-                self._read_idle_after,
-            )  # fmt: skip
-            self.slack.add(self.timing.flush)
+        self.times.replied(request.cycle, read_ns, record.written_ns)
 
     def _answer_now(
         self, request: CycleRequest, read_ns: int, m: Measurement | None, extra: tuple[str, ...]
@@ -323,8 +293,8 @@ class Gateway(Dispatch):
             self.slack.add(self.recorder.flush_if_due)
         if not self._stop.is_set():
             idle = self.session.alter is None
-            self._loop.call_later(SAMPLE_POLL_IDLE_S if idle else SAMPLE_POLL_S, self._sample_tick)
-        self._idle_ns, self._idle_after = time.monotonic_ns(), "sample_tick"
+            wait_s = SAMPLE_POLL_IDLE_S if idle else SAMPLE_POLL_S
+            self._loop.call_later(wait_s, self.times.timed, "sample_tick", self._sample_tick)
 
     def on_session_dropped(self) -> None:
         self.wait.cancel()

@@ -15,7 +15,18 @@ slack after the replies and at close.
 from __future__ import annotations
 
 import json
+import time
+from collections.abc import Callable
 from pathlib import Path
+
+#: under SCHED_FIFO, how long the loop sleeps after writing a read's replies before its
+#: slack work (s): on a pty the reply's bytes reach the controller through kernel work
+#: (the tty flip buffer's kworker, a normal-priority thread) that is often woken on the
+#: writer's CPU, and a SCHED_FIFO thread that keeps computing holds it off for as long
+#: (``python -m bench.pty_floor --priority 50 --busy-after-ms 2``: the reply's first byte
+#: p50 2.1-2.3 ms; with ``--idle-after-ms 0.2``: 0.13-0.21 ms). A blocking sleep, since
+#: uvloop's timers have a 1 ms grain.
+AFTER_REPLY_IDLE_S = 0.0002
 
 
 class TimingLog:
@@ -60,3 +71,76 @@ def read_timing_log(path: str | Path) -> list[dict[str, int]]:
         except json.JSONDecodeError:
             continue
     return out
+
+
+class LoopTimes:
+    """The loop thread's own times for ``log`` (None: no log, whose flush goes to
+    ``slack``): when it last finished a callback and which (:meth:`done`; the callbacks
+    go through :meth:`timed`, :meth:`run` and :meth:`reader`), their values at the read
+    of a request, and the pause after a read's replies (``after_reply_s``, 0: none)."""
+
+    def __init__(self, log: TimingLog | None, after_reply_s: float, slack=None) -> None:
+        self.log, self.after_reply_s, self.slack = log, after_reply_s, slack
+        self.idle_ns = self._read_idle_ns = 0
+        self.idle_after = self._read_idle_after = ""
+        self._replied = False
+
+    @classmethod
+    def of(cls, timing_log: str, realtime_priority: int, slack) -> LoopTimes:
+        """The gateway's: a log at ``timing_log`` (empty: none), the pause under
+        SCHED_FIFO (``realtime_priority`` > 0)."""
+        log = TimingLog(timing_log) if timing_log else None
+        return cls(log, AFTER_REPLY_IDLE_S if realtime_priority > 0 else 0.0, slack)
+
+    def done(self, name: str) -> None:
+        """A callback named ``name`` ends: the loop is free."""
+        self.idle_ns, self.idle_after = time.monotonic_ns(), name
+
+    def timed(self, name: str, callback: Callable[[], None]) -> None:
+        """Run ``callback`` (a timer's), then note the loop free after ``name``."""
+        try:
+            callback()
+        finally:
+            self.done(name)
+
+    def reader(self, on_data: Callable[[bytes, int], None]) -> Callable[[bytes, int], None]:
+        """``on_data`` noting when the loop was last free before each read, pausing after
+        the read's replies and noting the loop free after ``read``."""
+
+        def read(data: bytes, read_ns: int) -> None:
+            self._read_idle_ns, self._read_idle_after = self.idle_ns, self.idle_after
+            try:
+                on_data(data, read_ns)
+            finally:
+                self.leave_cpu_after_reply()
+                self.done("read")
+
+        return read
+
+    def run(self, slack, work: Callable[[], None]) -> None:
+        """Run ``work`` (``slack``'s next item), then note the loop free after it."""
+        name = slack.next_name() or "slack"
+        try:
+            work()
+        finally:
+            self.done(name)
+
+    def replied(self, cycle: int, read_ns: int, written_ns: int) -> None:
+        """A reply was written: its line queued, its flush handed to the slack."""
+        self._replied = True
+        if self.log is not None:
+            self.log.add(cycle, self._read_idle_ns, read_ns, written_ns, self._read_idle_after)
+            if self.slack is not None:
+                self.slack.add(self.log.flush)
+
+    def leave_cpu_after_reply(self) -> None:
+        """Once a read's replies are out, sleep ``after_reply_s`` (see
+        :data:`AFTER_REPLY_IDLE_S`), so the kernel's work carrying them runs first."""
+        if self._replied:
+            self._replied = False
+            if self.after_reply_s:
+                time.sleep(self.after_reply_s)
+
+    def close(self) -> None:
+        if self.log is not None:
+            self.log.close()
