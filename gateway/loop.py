@@ -56,6 +56,11 @@ INBOX_DRAIN = 256
 SAMPLE_POLL_S = 0.005
 SAMPLE_POLL_IDLE_S = 0.05
 SAMPLE_WAIT_POLL_S = 0.0005
+#: while replies were written this recently (ns), the periodic slack work (status queries,
+#: the recording's chunk check) follows each reply instead of the sample tick: at the
+#: tick's own phase it could be running when a request's last byte came (the timing log
+#: showed paced requests waiting for the chunk check, bench.bench_controller_view)
+REPLYING_NS = 100_000_000
 
 
 class Gateway(Dispatch):
@@ -90,6 +95,8 @@ class Gateway(Dispatch):
         self._gc = GarbageCollection()
         self._started_mono = time.monotonic()
         self._max_age_ns = int(config.max_age_ms * 1e6)
+        self._chunk_check = (self.recorder.flush_if_due,) if self.recorder else ()
+        self._periodic: tuple = ()  # status queries (once Zenoh is up) and the chunk check
 
     # --- life cycle ------------------------------------------------------------------
     async def run(self) -> int:
@@ -115,6 +122,7 @@ class Gateway(Dispatch):
                 self._zenoh, cfg.robot, cfg.sources, status, self._started_mono,
                 self.intake.count_foreign,
             )  # fmt: skip
+            self._periodic = (self.books.telemetry.serve, *self._chunk_check)
             self._sample_tick()
             if cfg.duration_s:
                 loop.call_later(cfg.duration_s, self.request_stop, "duration reached")
@@ -250,7 +258,9 @@ class Gateway(Dispatch):
         record.written_ns = time.monotonic_ns()
         record.cpu_ns = time.thread_time_ns() - cpu_ns
         self._records.append(record)
-        self.slack.add(self.path.prepare_next, self._account, self._drain, self._gc.collect)
+        self.slack.add(
+            self.path.prepare_next, self._account, self._drain, self._gc.collect, *self._periodic
+        )
         self.times.replied(request.cycle, read_ns, record.written_ns)
 
     def _answer_now(
@@ -281,16 +291,16 @@ class Gateway(Dispatch):
 
     def _sample_tick(self) -> None:
         """Every :data:`SAMPLE_POLL_S`: poll samples (queued while ALTER runs: the reply
-        path checks the newest); queue the bus's work and the chunk check in the slack."""
+        path checks the newest); queue the bus's work and the chunk check in the slack,
+        unless replies flow (then they follow each reply)."""
         self._poll()
         if self.wait.pending or self.session.alter is None:
             self.intake.drain()
             self.wait.check()
         elif len(self.intake) >= INBOX_DRAIN:
             self.slack.add(self._drain)
-        self.slack.add(self.books.telemetry.serve)  # status queries, foreign samples
-        if self.recorder is not None:  # its chunk check (due every check_period_s)
-            self.slack.add(self.recorder.flush_if_due)
+        if time.monotonic_ns() - self.times.last_reply_ns > REPLYING_NS:
+            self.slack.add(*self._periodic)  # else after each reply
         if not self._stop.is_set():
             idle = self.session.alter is None
             wait_s = SAMPLE_POLL_IDLE_S if idle else SAMPLE_POLL_S

@@ -84,6 +84,8 @@ class LoopTimes:
         self.idle_ns = self._read_idle_ns = 0
         self.idle_after = self._read_idle_after = ""
         self._replied = False
+        #: when the latest reply was written (monotonic ns; 0: none yet)
+        self.last_reply_ns = 0
 
     @classmethod
     def of(cls, timing_log: str, realtime_priority: int, slack) -> LoopTimes:
@@ -127,7 +129,7 @@ class LoopTimes:
 
     def replied(self, cycle: int, read_ns: int, written_ns: int) -> None:
         """A reply was written: its line queued, its flush handed to the slack."""
-        self._replied = True
+        self._replied, self.last_reply_ns = True, written_ns
         if self.log is not None:
             self.log.add(cycle, self._read_idle_ns, read_ns, written_ns, self._read_idle_after)
             if self.slack is not None:
