@@ -5,10 +5,12 @@ Per CYCLE_REQUEST, nothing else before the write: the request's last byte is rea
 one, never waiting; lockstep: the one tagged with the request's cycle, waiting at most
 ``lockstep_wait_ms``) -> :meth:`gateway.reply.ReplyPath.on_request` -> the reply is
 written (``written_ns``) -> its :class:`gateway.records.CycleRecord` is handed on. Once
-every request of the read is answered, :class:`gateway.slack.Slack` runs the rest one
-item per loop turn, each isolated: the next cycle's preparation, the bookkeeping
-(:class:`gateway.bookkeeping.Bookkeeping`), the remaining samples, the status queries,
-the recording's chunk check and a garbage collection.
+every request of the read is answered (and, under SCHED_FIFO, after a 0.2 ms pause that
+leaves the CPU to the kernel's work carrying the replies: gateway.timing_log),
+:class:`gateway.slack.Slack` runs the rest one item per loop turn, each isolated: the
+next cycle's preparation, the bookkeeping (:class:`gateway.bookkeeping.Bookkeeping`), the
+remaining samples, a garbage collection, the status queries and the recording's chunk
+check.
 
 A lost port closes the transport and reopens the same path with exponential backoff,
 then restarts the link; a link restart or ALTER_END from the controller drops the
