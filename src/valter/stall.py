@@ -25,7 +25,7 @@ each :class:`Stall` says which CPU it hit. A caller that needs its own thread's 
 compares that thread's CPU time with the wall time (gateway.deadline does).
 
 Threshold, from data (``python -m bench.stall_gaps``: two pinned SCHED_FIFO monitors,
-0.5 ms period, 20 s on this project's VM under load): 1250 gaps of 0.7-1.5 ms (timer
+0.5 ms period, 20 s on this project's VM under load): 1087 gaps of 0.7-1.5 ms (timer
 slack, the two monitors handing each other the GIL), then a valley (60 of 1.5-2 ms) and
 a population of 2-50 ms (59 gaps: vCPUs taken away). The per-CPU monitors default to
 1.5 ms; with the normal scheduler the same run saw thousands of gaps of every length
