@@ -5,10 +5,12 @@ Per CYCLE_REQUEST, nothing else before the write: the request's last byte is rea
 one, never waiting; lockstep: the one tagged with the request's cycle, waiting at most
 ``lockstep_wait_ms``) -> :meth:`gateway.reply.ReplyPath.on_request` -> the reply is
 written (``written_ns``) -> its :class:`gateway.records.CycleRecord` is handed on. Once
-every request of the read is answered, :class:`gateway.slack.Slack` runs the rest one
-item per loop turn, each isolated: the next cycle's preparation, the bookkeeping
-(:class:`gateway.bookkeeping.Bookkeeping`), the remaining samples, the status queries,
-the recording's chunk check and a garbage collection.
+every request of the read is answered (and, under SCHED_FIFO, after a 0.2 ms pause that
+leaves the CPU to the kernel's work carrying the replies: gateway.timing_log),
+:class:`gateway.slack.Slack` runs the rest one item per loop turn, each isolated: the
+next cycle's preparation, the bookkeeping (:class:`gateway.bookkeeping.Bookkeeping`), the
+remaining samples, a garbage collection, the status queries and the recording's chunk
+check.
 
 A lost port closes the transport and reopens the same path with exponential backoff,
 then restarts the link; a link restart or ALTER_END from the controller drops the
@@ -38,6 +40,7 @@ from gateway.records import CycleRecord
 from gateway.reply import ReplyPath
 from gateway.safety import SampleGate
 from gateway.slack import SLICE_BUDGET_NS, GarbageCollection, Slack
+from gateway.timing_log import LoopTimes
 from gateway.transport import Backoff, SerialTransport
 from valter import realtime
 from valter.protocol import CycleRequest
@@ -55,6 +58,11 @@ INBOX_DRAIN = 256
 SAMPLE_POLL_S = 0.005
 SAMPLE_POLL_IDLE_S = 0.05
 SAMPLE_WAIT_POLL_S = 0.0005
+#: while replies were written this recently (ns), the periodic slack work (status queries,
+#: the recording's chunk check) follows each reply instead of the sample tick: at the
+#: tick's own phase it could be running when a request's last byte came (the timing log
+#: showed paced requests waiting for the chunk check, bench.bench_controller_view)
+REPLYING_NS = 100_000_000
 
 
 class Gateway(Dispatch):
@@ -76,7 +84,8 @@ class Gateway(Dispatch):
         self._connecting: asyncio.Task | None = None
         self._backoff = Backoff(config.reopen_initial_s, config.reopen_max_s)
         self._loop: asyncio.AbstractEventLoop | None = None
-        self.slack = Slack(lambda f: self._loop.call_soon(f))
+        self.slack = Slack(lambda f: self._loop.call_soon(self.times.run, self.slack, f))
+        self.times = LoopTimes.of(config.timing_log, config.realtime_priority, self.slack)
         self._stop: asyncio.Event | None = None
         self._alter_ended: asyncio.Event | None = None
         self._timer: asyncio.TimerHandle | None = None
@@ -88,6 +97,8 @@ class Gateway(Dispatch):
         self._gc = GarbageCollection()
         self._started_mono = time.monotonic()
         self._max_age_ns = int(config.max_age_ms * 1e6)
+        self._chunk_check = (self.recorder.flush_if_due,) if self.recorder else ()
+        self._periodic: tuple = ()  # status queries (once Zenoh is up) and the chunk check
 
     # --- life cycle ------------------------------------------------------------------
     async def run(self) -> int:
@@ -113,6 +124,7 @@ class Gateway(Dispatch):
                 self._zenoh, cfg.robot, cfg.sources, status, self._started_mono,
                 self.intake.count_foreign,
             )  # fmt: skip
+            self._periodic = (self.books.telemetry.serve, *self._chunk_check)
             self._sample_tick()
             if cfg.duration_s:
                 loop.call_later(cfg.duration_s, self.request_stop, "duration reached")
@@ -147,6 +159,7 @@ class Gateway(Dispatch):
         if self._zenoh is not None:
             self._zenoh.close()
         self.stall.stop()
+        self.times.close()
         self.books.close(self.summary())
 
     # --- the port --------------------------------------------------------------------
@@ -157,8 +170,9 @@ class Gateway(Dispatch):
         while True:
             try:
                 self.transport = SerialTransport(
-                    self._loop, self.config.port, self.config.baud, self._on_data, self._on_lost
-                )
+                    self._loop, self.config.port, self.config.baud,
+                    self.times.reader(self._on_data), self._on_lost,
+                )  # fmt: skip
                 break
             except OSError as exc:  # valter.line.LineError: absent or refused, may come back
                 self.books.count("port_open_failures")
@@ -196,7 +210,8 @@ class Gateway(Dispatch):
             self._timer.cancel()
             self._timer = None
         if due is not None and self._loop is not None:
-            self._timer = self._loop.call_later(max(0.0, due - time.monotonic()), self._tick)
+            wait_s = max(0.0, due - time.monotonic())
+            self._timer = self._loop.call_later(wait_s, self.times.timed, "link_timer", self._tick)
 
     def _tick(self) -> None:
         self._timer = None
@@ -245,7 +260,10 @@ class Gateway(Dispatch):
         record.written_ns = time.monotonic_ns()
         record.cpu_ns = time.thread_time_ns() - cpu_ns
         self._records.append(record)
-        self.slack.add(self.path.prepare_next, self._account, self._drain, self._gc.collect)
+        self.slack.add(
+            self.path.prepare_next, self._account, self._drain, self._gc.collect, *self._periodic
+        )
+        self.times.replied(request.cycle, read_ns, record.written_ns)
 
     def _answer_now(
         self, request: CycleRequest, read_ns: int, m: Measurement | None, extra: tuple[str, ...]
@@ -275,19 +293,20 @@ class Gateway(Dispatch):
 
     def _sample_tick(self) -> None:
         """Every :data:`SAMPLE_POLL_S`: poll samples (queued while ALTER runs: the reply
-        path checks the newest); queue the bus's work and the chunk check in the slack."""
+        path checks the newest); queue the bus's work and the chunk check in the slack,
+        unless replies flow (then they follow each reply)."""
         self._poll()
         if self.wait.pending or self.session.alter is None:
             self.intake.drain()
             self.wait.check()
         elif len(self.intake) >= INBOX_DRAIN:
             self.slack.add(self._drain)
-        self.slack.add(self.books.telemetry.serve)  # status queries, foreign samples
-        if self.recorder is not None:  # its chunk check (due every check_period_s)
-            self.slack.add(self.recorder.flush_if_due)
+        if time.monotonic_ns() - self.times.last_reply_ns > REPLYING_NS:
+            self.slack.add(*self._periodic)  # else after each reply
         if not self._stop.is_set():
             idle = self.session.alter is None
-            self._loop.call_later(SAMPLE_POLL_IDLE_S if idle else SAMPLE_POLL_S, self._sample_tick)
+            wait_s = SAMPLE_POLL_IDLE_S if idle else SAMPLE_POLL_S
+            self._loop.call_later(wait_s, self.times.timed, "sample_tick", self._sample_tick)
 
     def on_session_dropped(self) -> None:
         self.wait.cancel()
