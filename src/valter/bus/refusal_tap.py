@@ -1,0 +1,190 @@
+"""Count Zenoh's refusals in the process that enforces them (valter.bus.refusal_log).
+
+Zenoh writes its log to descriptor 1 (Rust's standard output), one line per event.
+:meth:`RefusalTap.install` gives it a pipe there instead and a reader of its own: a
+small child process (``python -m valter.bus.refusal_tap``) that counts the lines and
+writes a JSON snapshot of the counts at most every :data:`SNAPSHOT_S`; Python's
+:data:`sys.stdout` moves to a copy of the original descriptor, so the process's own
+output (``--json-summary``) goes where it went. The reader is a process, not a thread:
+it never takes this process's GIL, so the loop does not wait for it, and a Zenoh thread
+writing a line while holding the GIL cannot deadlock with it. The parent reads the
+latest snapshot without blocking (:meth:`RefusalTap.poll`).
+
+Limits: the log of one process is one global subscriber, set once; a process that set
+its own (``zenoh.init_log_from_env_or`` elsewhere) is not counted. ``RUST_LOG`` in the
+environment is kept: its directives are added to the tap's, and the lines that are not
+refusals go to standard error (which is where a user who asked for Zenoh's log gets it).
+Every message through the access control costs a trace line (about 250 bytes) in Zenoh
+and the reader; a reader that falls behind 1 MiB (the pipe) makes Zenoh's threads wait.
+The child ends when the parent closes the pipe (or dies); a child that died is noticed at
+the next :meth:`poll` and Zenoh's log then goes to /dev/null.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import fcntl
+import json
+import os
+import select
+import signal
+import subprocess
+import sys
+import time
+from typing import TYPE_CHECKING
+
+from valter.bus.refusal_log import DIRECTIVES, RefusalCounter
+
+#: the child writes the counts at most this often (s), and at its end
+SNAPSHOT_S = 0.2
+#: pipe capacity asked for Zenoh's log (bytes; Linux's default ceiling for a user)
+PIPE_BYTES = 1 << 20
+_F_SETPIPE_SZ = 1031
+
+if TYPE_CHECKING:
+    import zenoh
+
+_tap: RefusalTap | None = None
+
+
+class RefusalTap:
+    """The parent's end: the child process and the latest counts it reported."""
+
+    def __init__(self, child: subprocess.Popen, where: str) -> None:
+        self._child = child
+        self._fd = child.stdout.fileno()
+        os.set_blocking(self._fd, False)
+        self._pending = b""
+        self.where = where
+        self.latest: dict = {"refused": {}, "detail": {}}
+        self.lost = False
+
+    @classmethod
+    def install(cls, where: str, config: zenoh.Config) -> RefusalTap:
+        """Start counting this process's Zenoh refusals (once per process; later calls
+        return the same tap). ``where`` names the process in the counts' description;
+        ``config`` is the session's config (its access control's subjects)."""
+        global _tap
+        if _tap is not None:
+            return _tap
+        import zenoh
+
+        subjects = json.loads(config.get_json("access_control/subjects")) or []
+        sys.stdout.flush()
+        user = os.environ.get("RUST_LOG")
+        child = subprocess.Popen(
+            [sys.executable, "-m", "valter.bus.refusal_tap", json.dumps(subjects),
+             *(["--pass-on"] if user else [])],
+            stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+        )  # fmt: skip
+        with contextlib.suppress(OSError):  # a smaller pipe only delays Zenoh sooner
+            fcntl.fcntl(child.stdin.fileno(), _F_SETPIPE_SZ, PIPE_BYTES)
+        _move_stdout(child.stdin.fileno())
+        child.stdin.close()
+        saved = {k: os.environ.get(k) for k in ("RUST_LOG", "NO_COLOR")}
+        os.environ["NO_COLOR"] = "1"  # plain lines, no terminal colours
+        os.environ["RUST_LOG"] = f"{user},{DIRECTIVES}" if user else DIRECTIVES
+        try:
+            zenoh.init_log_from_env_or(DIRECTIVES)
+        finally:
+            for k, v in saved.items():
+                if v is None:
+                    os.environ.pop(k, None)
+                else:
+                    os.environ[k] = v
+        _tap = cls(child, where)
+        return _tap
+
+    def poll(self) -> dict:
+        """The latest counts (``refused``, ``detail``), without blocking."""
+        if self.lost:
+            return self.latest
+        try:
+            while chunk := os.read(self._fd, 65536):
+                self._pending += chunk
+            ended = True  # end of file: the child is gone
+        except BlockingIOError:
+            ended = False
+        *complete, self._pending = self._pending.split(b"\n")
+        if complete and complete[-1]:
+            with contextlib.suppress(ValueError):
+                self.latest = json.loads(complete[-1])
+        if ended:
+            self.lost = True
+            _park_zenoh_log()
+        return self.latest
+
+    def summary(self) -> dict:
+        """The counts for a summary: ``refused`` (reason -> n), ``detail``, ``where``,
+        and ``lost`` when the reader died (the counts stop there)."""
+        latest = self.poll()
+        out = {"refused": latest["refused"], "detail": latest["detail"], "where": self.where}
+        if self.lost:
+            out["lost"] = True
+        return out
+
+
+def current() -> RefusalTap | None:
+    """The tap of this process, or None when none was installed."""
+    return _tap
+
+
+def _move_stdout(fd: int) -> None:
+    """Descriptor 1 becomes ``fd``; :data:`sys.stdout` keeps writing where 1 pointed."""
+    from valter.entry import GuardedStdout
+
+    old = sys.stdout
+    inner = old._stream if isinstance(old, GuardedStdout) else old
+    if inner is not None:
+        copy = os.dup(1)
+        stream = open(  # noqa: SIM115 (it is the process's stdout from now on)
+            copy, "w", buffering=1 if inner.line_buffering else -1,
+            encoding=inner.encoding, errors=inner.errors,
+        )  # fmt: skip
+        sys.stdout = GuardedStdout(stream) if isinstance(old, GuardedStdout) else stream
+    os.dup2(fd, 1)
+
+
+def _park_zenoh_log() -> None:
+    null = os.open(os.devnull, os.O_WRONLY)
+    os.dup2(null, 1)
+    os.close(null)
+
+
+def _read_counts(subjects: list[dict], pass_on: bool) -> None:
+    """The child: count standard input's lines, write the counts to standard output
+    when they changed, at most every :data:`SNAPSHOT_S` and at the end."""
+    counter = RefusalCounter(subjects)
+    fd = sys.stdin.fileno()
+    pending, sent, due = b"", "", 0.0
+    while True:
+        ready, _, _ = select.select([fd], [], [], SNAPSHOT_S)
+        if ready:
+            chunk = os.read(fd, PIPE_BYTES)
+            if not chunk:
+                break
+            *lines, pending = (pending + chunk).split(b"\n")
+            pending = pending[-PIPE_BYTES:]  # Zenoh ends its lines; this only bounds
+            others = counter.feed(line.decode("utf-8", "replace") for line in lines)
+            if pass_on and others:
+                sys.stderr.write("".join(f"{line}\n" for line in others))
+                sys.stderr.flush()
+        now = time.monotonic()
+        if now >= due:
+            sent, due = _send(counter, sent), now + SNAPSHOT_S
+    _send(counter, sent)
+
+
+def _send(counter: RefusalCounter, sent: str) -> str:
+    """Write the counts if they changed since ``sent``; the text written last."""
+    text = json.dumps(counter.snapshot())
+    if text != sent:
+        sys.stdout.write(text + "\n")
+        sys.stdout.flush()
+    return text
+
+
+if __name__ == "__main__":
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent stops; the pipe's end stops us
+    with contextlib.suppress(BrokenPipeError):
+        _read_counts(json.loads(sys.argv[1]), sys.argv[2:] == ["--pass-on"])
