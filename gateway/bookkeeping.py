@@ -150,5 +150,6 @@ class Bookkeeping:
             "samples_rejected_by_source": gate.log.by_source(),
             "host_stalls": self.stall.summary().count,
             "status_queries": dict(self.telemetry.queries) if self.telemetry else {},
+            "zenoh_refused": self.telemetry.refusals() if self.telemetry else {},
             **extra,
         }

@@ -151,6 +151,7 @@ def main(argv: list[str] | None = None) -> int:
         print("valter-gateway: no port; give --port PORT or `port` in --config", file=sys.stderr)
         return 2
     from gateway.loop import Gateway, zenoh_config
+    from valter.bus import refusal_tap
     from valter.security.exposure import exposure_problem_of_config
 
     try:
@@ -169,6 +170,8 @@ def main(argv: list[str] | None = None) -> int:
     except ValueError as exc:
         print(f"valter-gateway: {exc}", file=sys.stderr)
         return 2
+    if refusal_tap.wanted(session):  # Zenoh's own refusals into the summary
+        refusal_tap.RefusalTap.install("valter-gateway: its listeners and its peers", session)
     gateway = Gateway(config, verifier)
     loop = _event_loop()
     try:

@@ -22,6 +22,10 @@ Zenoh channel that the loop drains, so they never take the GIL from the loop.
   :data:`gateway.loop.SAMPLE_POLL_S`, with the loop's current counters), at most
   :data:`STATUS_RATE` per second (:data:`STATUS_BURST` at once): a query flood cannot take
   the loop's time.
+- **Zenoh's own refusals**: the sessions Zenoh's authentication refused and the messages
+  its access control dropped never reach Python; ``valter-gateway`` counts them from
+  Zenoh's log (:mod:`valter.bus.refusal_tap`) and :meth:`Telemetry.refusals` gives them
+  to the status counters (``zenoh_refused_<reason>``) and the summary.
 """
 
 from __future__ import annotations
@@ -40,6 +44,7 @@ from valter.bus import (
     GatewayStatus,
     cycle_key,
     declare_stream_publisher,
+    refusal_tap,
     sensor_key,
     sensor_samples_selector,
     status_key,
@@ -57,6 +62,9 @@ MAX_PAYLOAD_BYTES = MAX_SAMPLE_BYTES
 QUERY_QUEUE = 64
 STATUS_RATE = 50.0
 STATUS_BURST = 10.0
+#: why a gateway counts no Zenoh refusals (valter-gateway taps them when its Zenoh config
+#: authenticates or has access control)
+NOT_TAPPED = "the session has neither authentication nor access control"
 
 
 @dataclass(frozen=True)
@@ -169,12 +177,26 @@ class Telemetry:
             )
             return
         self.queries["answered"] += 1
+        status = self._status()
+        refused = self.refusals()["refused"]
         now = dataclasses.replace(
-            self._status(),
+            status,
             stamp_ns=time.time_ns(),
             uptime_s=time.monotonic() - self._started_mono,
+            counters={**status.counters, **{f"zenoh_refused_{k}": v for k, v in refused.items()}},
         )
         query.reply(self._status_key, now.encode())
+
+    @staticmethod
+    def refusals() -> dict:
+        """Zenoh's own refusals in this process (:mod:`valter.bus.refusal_tap`): the
+        sessions its authentication turned away and the messages its access control
+        dropped, by reason (``refused``) and by who and key (``detail``), and ``where``
+        they were counted."""
+        tap = refusal_tap.current()
+        if tap is None:
+            return {"refused": {}, "detail": {}, "where": "not counted: " + NOT_TAPPED}
+        return tap.summary()
 
     def close(self) -> None:
         for subscriber in self._subscribers:

@@ -95,6 +95,11 @@ class RefusalTap:
         _tap = cls(child, where)
         return _tap
 
+    @property
+    def reader_pid(self) -> int:
+        """The process id of the reader."""
+        return self._child.pid
+
     def poll(self) -> dict:
         """The latest counts (``refused``, ``detail``), without blocking."""
         if self.lost:
@@ -122,6 +127,23 @@ class RefusalTap:
         if self.lost:
             out["lost"] = True
         return out
+
+
+def wanted(config: zenoh.Config) -> bool:
+    """Whether ``config`` gives Zenoh anything to refuse: access control, user/password
+    authentication, or a TLS link with mutual authentication."""
+
+    def get(key: str):
+        try:
+            return json.loads(config.get_json(key))
+        except Exception:  # zenoh raises its own error for a key it does not know
+            return None
+
+    return bool(
+        get("access_control/enabled")
+        or get("transport/auth/usrpwd/dictionary_file")
+        or get("transport/link/tls/enable_mtls")
+    )
 
 
 def current() -> RefusalTap | None:

@@ -193,6 +193,7 @@ def _run(args: argparse.Namespace) -> int:
         "misses_by_class": with_alter.get("misses_by_class"),
         "samples_accepted": with_alter.get("samples_accepted"),
         "samples_rejected": with_alter.get("samples_rejected"),
+        "zenoh_refused": with_alter.get("zenoh_refused"),
         "zenoh": "mutual TLS and access control (keys/)",
         "sample_signatures_checked": bool(scenario["gateway_keys"]),
         "clock": args.clock,

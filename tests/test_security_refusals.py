@@ -1,0 +1,191 @@
+"""Zenoh's own refusals counted from its log (valter.bus.refusal_log, refusal_tap;
+docs/security.md "What Zenoh refused"): lines as Zenoh 1.10.2 writes them on the side
+that refuses (captured on loopback with the configs of `valter keys init`), then the tap
+in a process of its own against a real session without a certificate."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import textwrap
+import time
+from pathlib import Path
+
+import pytest
+import zenoh
+
+from valter.bus import peer_config
+from valter.bus.refusal_log import MAX_DETAILS, RefusalCounter
+from valter.security import Deployment, init_keystore
+
+ZID = "39fe36eb5775c464f16fcd50e5fb9747"
+ACL = "zenoh::net::routing::interceptor::access_control"
+KEY = "valter/acl/sensor/ultrasound/ultrasound0"
+#: the peer as Zenoh describes it with user/password, and with mutual TLS
+USRPWD_PEER = f"Interface(lo)+Username(operator)+Transport(Tcp)+{ZID}"
+TLS_PEER = f"Interface(lo)+CertCommonName(operator)+Transport(Tls)+{ZID}"
+#: the subjects of `valter keys init`'s zenoh-usrpwd.json5: the operator matches its own
+#: and the wildcard `deployment`, so Zenoh logs two verdicts per message
+USRPWD_SUBJECTS = [
+    {"id": "operator", "usernames": ["operator"]},
+    {"id": "gateway", "usernames": ["gateway"]},
+    {"id": "deployment"},
+]
+
+
+def line(text: str, target: str = ACL, level: str = "TRACE", thread: str = " rx-0 ThreadId(09)"):
+    return f"2026-12-16T01:23:19.467711Z {level}{thread} {target}: {text}"
+
+
+def verdict(
+    peer: str,
+    message: str,
+    key: str = KEY,
+    allowed=False,
+    flow="ingress",
+    thread=" rx-0 ThreadId(09)",
+) -> str:
+    return line(f"{ZID} on {peer} is {'' if allowed else 'un'}authorized to {message} ({flow}) "
+                f"on {key}", thread=thread)  # fmt: skip
+
+
+def test_tls_and_usrpwd_refusals_are_named() -> None:
+    counter = RefusalCounter()
+    others = counter.feed([
+        "2026-12-16T01:22:59.749589Z  WARN acc-0 ThreadId(06) zenoh_link_tls::unicast: peer sent "
+        "no certificates. Hint: increase the system open file limit.",
+        line("invalid peer certificate: UnknownIssuer. Hint: increase the system open file "
+             "limit.", "zenoh_link_tls::unicast", " WARN", " acc-0 ThreadId(07)"),
+        "2026-12-16T01:23:04.717286Z DEBUG acc-0 ThreadId(05) zenoh_transport::unicast::"
+        "establishment::accept: UsrPwd extension - Recv InitSyn. Expected extension. at /root/"
+        ".cargo/git/checkouts/zenoh/io/zenoh-transport/src/unicast/establishment/ext/auth/"
+        "usrpwd.rs:380.",
+        line("UsrPwd extension - Recv OpenSyn. Invalid password. at usrpwd.rs:424.",
+             "zenoh_transport::unicast::establishment::accept", "DEBUG"),
+        line("Gossip is disabled: cannot de-duplicate data", "zenoh::net::routing::hat::peer",
+             " WARN"),
+        "not a Zenoh line",
+    ])  # fmt: skip
+    assert counter.snapshot() == {
+        "refused": {"no_credentials": 2, "bad_credentials": 1, "bad_certificate": 1},
+        "detail": {
+            "no_credentials": {"tls: peer sent no certificates": 1, "usrpwd: no user/password": 1},
+            "bad_certificate": {"tls: invalid peer certificate: UnknownIssuer": 1},
+            "bad_credentials": {"usrpwd: wrong password": 1},
+        },
+    }
+    assert len(others) == 2 and others[1] == "not a Zenoh line"
+
+
+def test_acl_denials_count_messages_not_precomputed_verdicts() -> None:
+    """Declaring a key makes Zenoh log a verdict per message kind without any message;
+    then each put gets one line per subject the peer matches (two here)."""
+    counter = RefusalCounter(USRPWD_SUBJECTS)
+    acc = " acc-0 ThreadId(05)"
+    precomputed = [line("ACL (ingress): caching permissions for `valter/acl/sensor` ...",
+                        thread=acc)]  # fmt: skip
+    for message in ("Query", "Put", "Delete"):
+        precomputed += [verdict(USRPWD_PEER, message, "valter/acl/sensor", thread=acc)] * 2
+    precomputed.append(line("ACL (egress): caching permissions for `valter/acl/sensor` ...",
+                            thread=acc))  # fmt: skip
+    puts = [verdict(USRPWD_PEER, "Put")] * 6  # three puts on one thread, two lines each
+    other_thread = [verdict(USRPWD_PEER, "Put", thread=" rx-1 ThreadId(10)")] * 2
+    egress = [verdict(USRPWD_PEER, "Delete", flow="egress")] * 2  # ours, not refused from them
+    assert counter.feed(precomputed + puts + other_thread + egress) == []
+    assert counter.snapshot() == {
+        "refused": {"acl_denied": 4},
+        "detail": {"acl_denied": {f"put {KEY} from operator": 4}},
+    }
+
+
+def test_a_message_a_later_subject_allows_is_not_a_denial() -> None:
+    counter = RefusalCounter(USRPWD_SUBJECTS)
+    counter.feed([
+        verdict(USRPWD_PEER, "Declare Subscriber"),
+        verdict(USRPWD_PEER, "Declare Subscriber", allowed=True),
+        verdict(USRPWD_PEER, "Put"), verdict(USRPWD_PEER, "Put"),
+    ])  # fmt: skip
+    assert counter.snapshot()["refused"] == {"acl_denied": 1}
+
+
+def test_cached_verdicts_count_one_a_message_and_name_the_peer_seen_before() -> None:
+    counter = RefusalCounter()
+    cached = line(f"Using cached result: {ZID} is unauthorized to Put (ingress) on {KEY}")
+    counter.feed([verdict(TLS_PEER, "Put"), cached, cached])
+    assert counter.snapshot()["detail"] == {"acl_denied": {f"put {KEY} from operator": 3}}
+
+
+def test_the_detail_is_bounded() -> None:
+    counter = RefusalCounter()
+    counter.feed(verdict(TLS_PEER, "Put", f"valter/x/k{i}") for i in range(MAX_DETAILS + 50))
+    detail = counter.snapshot()["detail"]["acl_denied"]
+    assert len(detail) == MAX_DETAILS + 1 and detail["(other)"] == 50
+    assert sum(detail.values()) == counter.counts["acl_denied"] == MAX_DETAILS + 50
+
+
+TAPPED = textwrap.dedent("""
+    import json, sys, time
+    from valter.bus import config_from_file
+    from valter.bus.refusal_tap import RefusalTap
+    config = config_from_file(sys.argv[1])
+    config.insert_json5("listen/endpoints", json.dumps([sys.argv[2]]))
+    config.insert_json5("connect/endpoints", "[]")
+    tap = RefusalTap.install("the test's listener", config)
+    import zenoh
+    session = zenoh.open(config)
+    print("ready", flush=True)
+    deadline = time.monotonic() + 20
+    while not tap.poll()["refused"] and time.monotonic() < deadline:
+        time.sleep(0.05)
+    print(json.dumps({**tap.summary(), "reader_pid": tap.reader_pid}), flush=True)
+    session.close()
+""")
+
+
+@pytest.fixture(scope="module")
+def deployment(tmp_path_factory: pytest.TempPathFactory) -> Deployment:
+    return init_keystore(tmp_path_factory.mktemp("keys"), "acl", ["ultrasound/ultrasound0"])
+
+
+def test_the_tap_counts_a_refused_handshake_and_keeps_stdout(deployment: Deployment) -> None:
+    """A process with the tap listens with the gateway's mutual-TLS config; a session
+    that trusts the CA but has no certificate tries to connect. The process's own
+    output still reaches its stdout, and its reader process ends with it."""
+    from valter.bus import free_port
+
+    endpoint = f"tls/localhost:{free_port()}"
+    proc = subprocess.Popen(
+        [sys.executable, "-c", TAPPED, str(deployment.zenoh_config("gateway")), endpoint],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    try:
+        assert proc.stdout.readline() == "ready\n", proc.stderr.read()
+        config = peer_config(connect=[endpoint])
+        ca = Path(deployment.role_dir("operator")) / "ca.pem"
+        config.insert_json5("transport/link/tls/root_ca_certificate", json.dumps(str(ca)))
+        attacker = zenoh.open(config)
+        try:
+            out, err = proc.communicate(timeout=60)
+        finally:
+            attacker.close()
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    summary = json.loads(out.strip().splitlines()[-1])
+    assert summary["refused"].get("no_credentials", 0) >= 1, (summary, err)
+    assert summary["where"] == "the test's listener"
+    assert "Hint" not in out + err  # Zenoh's lines went to the reader, not to the output
+    reader = summary["reader_pid"]
+    deadline = time.monotonic() + 10
+    while alive(reader) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert not alive(reader)
+
+
+def alive(pid: int) -> bool:
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except OSError:
+        return False
+    return state != "Z"
