@@ -177,6 +177,7 @@ def baseline(tmp_path_factory: pytest.TempPathFactory) -> Run:
     samples for a later replay (reading is allowed, and changes nothing)."""
     run = run_demo(tmp_path_factory.mktemp("baseline") / "out", "capture")
     assert run.summary["standoff_rms_mm_with_alter"] < 1.0 and len(run.captured) > 100
+    assert run.summary["zenoh_refused"]["refused"] == {}, run.summary["zenoh_refused"]
     return run
 
 
@@ -196,12 +197,22 @@ def test_a_session_without_credentials_has_no_effect(tmp_path: Path, baseline: R
     run = run_demo(tmp_path / "out", "no_credentials")
     assert run.peers == 0 and run.sent > 100  # refused by every listener, kept trying
     assert_unchanged(run.summary, baseline)
+    # the gateway's own listener refused its handshakes: counted and named
+    zenoh = run.summary["zenoh_refused"]
+    assert zenoh["refused"].get("no_credentials", 0) >= 1, zenoh
+    assert zenoh["detail"]["no_credentials"].get("tls: peer sent no certificates"), zenoh
+    assert set(zenoh["refused"]) == {"no_credentials"}, zenoh
 
 
 def test_credentials_without_the_right_to_the_key_have_no_effect(tmp_path, baseline) -> None:
     run = run_demo(tmp_path / "out", "acl")
     assert run.peers >= 1 and run.sent > 100  # authenticated as the operator, denied by the ACL
     assert_unchanged(run.summary, baseline)
+    # the gateway's access control dropped the operator's puts on the probe's key: counted
+    # (a lower bound of what was sent: the attack starts before the gateway's link)
+    zenoh = run.summary["zenoh_refused"]
+    denied = zenoh["detail"]["acl_denied"].get(f"put {SENSOR} from operator", 0)
+    assert zenoh["refused"]["acl_denied"] >= denied > 100, zenoh
 
 
 def test_forged_samples_are_refused_and_counted(tmp_path: Path, baseline: Run) -> None:
