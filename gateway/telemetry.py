@@ -44,6 +44,7 @@ from valter.bus import (
     GatewayStatus,
     cycle_key,
     declare_stream_publisher,
+    query_json,
     refusal_tap,
     sensor_key,
     sensor_samples_selector,
@@ -65,6 +66,8 @@ STATUS_BURST = 10.0
 #: why a gateway counts no Zenoh refusals (valter-gateway taps them when its Zenoh config
 #: authenticates or has access control)
 NOT_TAPPED = "the session has neither authentication nor access control"
+#: how long the gateway waits at its end for the routers' refusal counts (s)
+ROUTER_QUERY_S = 1.0
 
 
 @dataclass(frozen=True)
@@ -94,6 +97,8 @@ class Telemetry:
         import zenoh
 
         self.robot = robot
+        self._session = session
+        self._routers: list[dict] = []
         self._status = status
         self._status_key = status_key(robot)
         self._started_mono = started_mono
@@ -187,18 +192,27 @@ class Telemetry:
         )
         query.reply(self._status_key, now.encode())
 
-    @staticmethod
-    def refusals() -> dict:
+    def refusals(self) -> dict:
         """Zenoh's own refusals in this process (:mod:`valter.bus.refusal_tap`): the
         sessions its authentication turned away and the messages its access control
         dropped, by reason (``refused``) and by who and key (``detail``), and ``where``
-        they were counted."""
+        they were counted; after :meth:`close`, ``routers`` holds what the Zenoh routers
+        in reach (``valter router``) refused, one entry per router, when any answered."""
         tap = refusal_tap.current()
         if tap is None:
-            return {"refused": {}, "detail": {}, "where": "not counted: " + NOT_TAPPED}
-        return tap.summary()
+            out = {"refused": {}, "detail": {}, "where": "not counted: " + NOT_TAPPED}
+        else:
+            out = tap.summary()
+        if self._routers:
+            out["routers"] = self._routers
+        return out
 
     def close(self) -> None:
+        # the routers' counts while their links are up (nothing answers without a router),
+        # then this process's final counts
+        self._routers = query_json(self._session, refusal_tap.ROUTER_KEY, ROUTER_QUERY_S)
+        if (tap := refusal_tap.current()) is not None:
+            tap.close()
         for subscriber in self._subscribers:
             subscriber.undeclare()
         self._watcher.undeclare()

@@ -161,7 +161,8 @@ def test_a_per_arm_keystore_is_not_a_router_keystore(tmp_path):
 def test_the_router_refuses_a_certificate_of_another_ca_with_a_known_name(router_keys):
     """A certificate whose common name is a1's probe but signed by another CA cannot
     connect; one of the key store's CA for a2's probe connects and may publish only on
-    a2's key: its puts on a1's key never reach a subscriber of it."""
+    a2's key: its puts on a1's key never reach a subscriber of it. The router counts
+    both (docs/security.md, "What Zenoh refused")."""
     import time
 
     import zenoh
@@ -207,6 +208,15 @@ def test_the_router_refuses_a_certificate_of_another_ca_with_a_known_name(router
         assert proc.wait(10) == 0
     assert seen.count(b"own") == 20 and seen.count(b"other-arm-own") == 20
     assert b"other-arm" not in seen
+    # the router counted both refusals, each put once, named by key and certificate
+    stopped = json.loads(proc.stdout.readline() or "{}")
+    assert stopped.get("event") == "stopped", proc.stderr.read()
+    refused = stopped["zenoh_refused"]
+    assert refused["detail"]["acl_denied"] == {
+        "put valter/a1/sensor/ultrasound/p from a2.sensor.ultrasound.p": 20
+    }, refused
+    handshakes = refused["detail"].get("tls_handshake_failed", {})
+    assert handshakes.get("tls: received fatal alert: UnknownCA", 0) >= 1, refused
 
 
 def test_the_ros2_identity_publishes_ros_topics_and_its_sample_but_no_other_valter_key():

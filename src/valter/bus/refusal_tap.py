@@ -30,6 +30,7 @@ import select
 import signal
 import subprocess
 import sys
+import threading
 import time
 from typing import TYPE_CHECKING
 
@@ -37,6 +38,8 @@ from valter.bus.refusal_log import DIRECTIVES, RefusalCounter
 
 #: the child writes the counts at most this often (s), and at its end
 SNAPSHOT_S = 0.2
+#: where a router's tap answers (a robot name cannot start with "_": no robot's key)
+ROUTER_KEY = "valter/_router/refusals"
 #: pipe capacity asked for Zenoh's log (bytes; Linux's default ceiling for a user)
 PIPE_BYTES = 1 << 20
 _F_SETPIPE_SZ = 1031
@@ -55,9 +58,11 @@ class RefusalTap:
         self._fd = child.stdout.fileno()
         os.set_blocking(self._fd, False)
         self._pending = b""
+        self._lock = threading.Lock()  # poll() may run on Zenoh's threads (valter router)
         self.where = where
         self.latest: dict = {"refused": {}, "detail": {}}
-        self.lost = False
+        self.lost = False  # the reader ended: the counts stop here
+        self.closed = False  # by close(): the counts are final
 
     @classmethod
     def install(cls, where: str, config: zenoh.Config) -> RefusalTap:
@@ -102,6 +107,10 @@ class RefusalTap:
 
     def poll(self) -> dict:
         """The latest counts (``refused``, ``detail``), without blocking."""
+        with self._lock:
+            return self._poll()
+
+    def _poll(self) -> dict:
         if self.lost:
             return self.latest
         try:
@@ -110,21 +119,45 @@ class RefusalTap:
             ended = True  # end of file: the child is gone
         except BlockingIOError:
             ended = False
-        *complete, self._pending = self._pending.split(b"\n")
-        if complete and complete[-1]:
-            with contextlib.suppress(ValueError):
-                self.latest = json.loads(complete[-1])
+        self._take_lines()
         if ended:
             self.lost = True
             _park_zenoh_log()
         return self.latest
 
+    def close(self, timeout_s: float = 2.0) -> dict:
+        """The final counts: Zenoh's log goes to /dev/null from now on, the reader counts
+        what it still holds, reports and ends (waited for up to ``timeout_s``)."""
+        with self._lock:
+            if not self.lost:
+                self.lost = self.closed = True
+                _park_zenoh_log()
+                os.set_blocking(self._fd, True)
+                deadline = time.monotonic() + timeout_s
+                while (left := deadline - time.monotonic()) > 0:
+                    if not select.select([self._fd], [], [], left)[0]:
+                        break
+                    chunk = os.read(self._fd, 65536)
+                    if not chunk:
+                        break
+                    self._pending += chunk
+                self._take_lines()
+                with contextlib.suppress(subprocess.TimeoutExpired):
+                    self._child.wait(max(0.0, deadline - time.monotonic()))
+            return self.latest
+
+    def _take_lines(self) -> None:
+        *complete, self._pending = self._pending.split(b"\n")
+        if complete and complete[-1]:
+            with contextlib.suppress(ValueError):
+                self.latest = json.loads(complete[-1])
+
     def summary(self) -> dict:
         """The counts for a summary: ``refused`` (reason -> n), ``detail``, ``where``,
-        and ``lost`` when the reader died (the counts stop there)."""
+        and ``lost`` when the reader died before :meth:`close` (the counts stop there)."""
         latest = self.poll()
         out = {"refused": latest["refused"], "detail": latest["detail"], "where": self.where}
-        if self.lost:
+        if self.lost and not self.closed:
             out["lost"] = True
         return out
 

@@ -17,7 +17,10 @@ without a certificate of that CA cannot connect, and a certificate only publishe
 keys.
 
 Prints one JSON line when ready (zid, listen endpoints, users), runs until SIGINT or
-SIGTERM. Exit codes: 0 stopped cleanly, 1 the router could not start, 2 bad usage.
+SIGTERM, then prints one JSON line with what Zenoh refused (sessions without valid
+credentials, messages the access control dropped: docs/security.md); while it runs, a
+query on valter/_router/refusals (any user of the deployment) answers the same.
+Exit codes: 0 stopped cleanly, 1 the router could not start, 2 bad usage.
 """
 
 from __future__ import annotations
@@ -166,15 +169,26 @@ def run(args: argparse.Namespace) -> int:
         return 2
     import zenoh
 
+    from valter.bus import refusal_tap
+
     stop = stop_on_signals()
+    tap = None
+    if refusal_tap.wanted(config):  # what its authentication and access control refuse
+        tap = refusal_tap.RefusalTap.install("valter router: its listeners and its clients", config)
     try:
         session = zenoh.open(config)
     except Exception as exc:  # zenoh.ZError: a port in use, a bad certificate...
         print(f"valter router: cannot start: {exc}", file=sys.stderr)
         return 1
+    zid, queryable = str(session.info.zid()), None
+    if tap is not None:
+        key = refusal_tap.ROUTER_KEY
+        queryable = session.declare_queryable(
+            key, lambda q: q.reply(key, json.dumps({"zid": zid, **tap.summary()}))
+        )
     try:
         ready = {
-            "event": "ready", "zid": str(session.info.zid()),
+            "event": "ready", "zid": zid,
             "listen": listen or [ROUTER_DEFAULT_LISTEN], "users": users,
             "access_control": acl is not None and not args.insecure,
             "authentication": "mtls" if tls is not None else "usrpwd" if args.credentials
@@ -183,5 +197,10 @@ def run(args: argparse.Namespace) -> int:
         print(json.dumps(ready), flush=True)
         stop.wait()
     finally:
+        if queryable is not None:
+            queryable.undeclare()
         session.close()
+    if tap is not None:
+        tap.close()
+        print(json.dumps({"event": "stopped", "zenoh_refused": tap.summary()}), flush=True)
     return 0
