@@ -5,7 +5,8 @@ once with the certificates of `valter keys init --arm` (mutual TLS, the router's
 matched by certificate common name, every sample signed and checked by its gateway). A
 rogue session authenticated as arm B's probe (its password, or its certificate) publishes
 forged samples on arm A's sensor key; the router refuses them, so arm A sees only its own
-probe, and both arms meet their standoff figures."""
+probe, and both arms meet their standoff figures; the router counts the refusals, names
+the key and the rogue's user, and arm A's gateway brings them into its summary."""
 
 from __future__ import annotations
 
@@ -21,7 +22,8 @@ from pathlib import Path
 import pytest
 import zenoh
 
-from valter.bus import UltrasoundEcho, UltrasoundSample, config_from_file, free_port
+from valter.bus import UltrasoundEcho, UltrasoundSample, config_from_file, free_port, query_json
+from valter.bus.refusal_tap import ROUTER_KEY
 from valter.paths import BEAM_TOOL, Cylinder, circles_program
 from valter.protocol.messages import AlterMode
 from valter.router import client_config_text, user_names
@@ -134,6 +136,7 @@ def test_two_arms_scan_at_once_through_the_router_and_neither_takes_the_others_s
     rogue_user = "armB.sensor.ultrasound.probe"
     rogue = zenoh.open(config_from_file(net.configs[rogue_user]))
     stop_rogue = threading.Event()
+    forged_puts = [0]
 
     def forge() -> None:
         seq = 10**12
@@ -147,6 +150,7 @@ def test_two_arms_scan_at_once_through_the_router_and_neither_takes_the_others_s
                 sound_speed_m_s=1480.0,
             )  # fmt: skip
             rogue.put("valter/armA/sensor/ultrasound/probe", forged.encode())
+            forged_puts[0] += 1
             seq += 1
             time.sleep(0.005)
 
@@ -194,6 +198,8 @@ def test_two_arms_scan_at_once_through_the_router_and_neither_takes_the_others_s
         for arm in ARMS:
             assert emulators[arm].wait(240) == 0, (tmp_path / f"{arm}-emulator.err").read_text()
         summaries = {}
+        # the router counted its refusals of the rogue's puts, named by key and user
+        router_counts = query_json(observer, ROUTER_KEY)
         for arm in ARMS:
             gateways[arm].terminate()
             out, _ = gateways[arm].communicate(timeout=30)
@@ -221,6 +227,14 @@ def test_two_arms_scan_at_once_through_the_router_and_neither_takes_the_others_s
     assert samples, "the observer saw none of arm A's samples"
     assert all(s.robot == "armA" and s.seq < 10**12 for s in samples)  # no forged one passed
     assert own_key.get(timeout=1) == b"rogue-marker"  # the rogue was connected and heard
+    assert len(router_counts) == 1, router_counts
+    denied = router_counts[0]["detail"]["acl_denied"]
+    rogue_puts = denied.get(f"put valter/armA/sensor/ultrasound/probe from {rogue_user}", 0)
+    assert 0 < rogue_puts <= forged_puts[0], (denied, forged_puts)
+    # and arm A's gateway brought the router's counts into its summary
+    routers = summaries["armA"]["zenoh_refused"]["routers"]
+    assert [r["zid"] for r in routers] == [router_counts[0]["zid"]]
+    assert routers[0]["refused"]["acl_denied"] >= router_counts[0]["refused"]["acl_denied"]
     for arm, summary in summaries.items():
         assert summary["cycles"] > 100 and summary["misses"] == 0, (arm, summary)
         # each gateway corrected its own 3 mm offset from its own probe

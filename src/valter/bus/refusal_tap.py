@@ -154,17 +154,22 @@ class RefusalTap:
 
     def summary(self) -> dict:
         """The counts for a summary: ``refused`` (reason -> n), ``detail``, ``where``,
-        and ``lost`` when the reader died before :meth:`close` (the counts stop there)."""
+        ``log_lines`` (Zenoh's lines read: the tap's cost), and ``lost`` when the reader
+        died before :meth:`close` (the counts stop there)."""
         latest = self.poll()
-        out = {"refused": latest["refused"], "detail": latest["detail"], "where": self.where}
+        out = {
+            "refused": latest["refused"], "detail": latest["detail"], "where": self.where,
+            "log_lines": latest.get("lines", 0),
+        }  # fmt: skip
         if self.lost and not self.closed:
             out["lost"] = True
         return out
 
 
 def wanted(config: zenoh.Config) -> bool:
-    """Whether ``config`` gives Zenoh anything to refuse: access control, user/password
-    authentication, or a TLS link with mutual authentication."""
+    """Whether ``config`` gives Zenoh anything to refuse: access control, or a listener
+    with user/password or mutual TLS authentication (a client that listens nowhere
+    refuses nothing)."""
 
     def get(key: str):
         try:
@@ -172,11 +177,13 @@ def wanted(config: zenoh.Config) -> bool:
         except Exception:  # zenoh raises its own error for a key it does not know
             return None
 
-    return bool(
-        get("access_control/enabled")
-        or get("transport/auth/usrpwd/dictionary_file")
-        or get("transport/link/tls/enable_mtls")
+    if get("access_control/enabled"):
+        return True
+    listens = get("mode") != "client" or bool(get("listen/endpoints"))
+    authenticates = get("transport/auth/usrpwd/dictionary_file") or get(
+        "transport/link/tls/enable_mtls"
     )
+    return bool(listens and authenticates)
 
 
 def current() -> RefusalTap | None:
@@ -232,7 +239,7 @@ def _read_counts(subjects: list[dict], pass_on: bool) -> None:
 
 def _send(counter: RefusalCounter, sent: str) -> str:
     """Write the counts if they changed since ``sent``; the text written last."""
-    text = json.dumps(counter.snapshot())
+    text = json.dumps({**counter.snapshot(), "lines": counter.lines})
     if text != sent:
         sys.stdout.write(text + "\n")
         sys.stdout.flush()
