@@ -40,6 +40,9 @@ from valter.bus.refusal_log import DIRECTIVES, RefusalCounter
 SNAPSHOT_S = 0.2
 #: where a router's tap answers (a robot name cannot start with "_": no robot's key)
 ROUTER_KEY = "valter/_router/refusals"
+#: the reader waits this long after a read smaller than BATCH_BYTES (s): at a 1 kHz line
+#: rate one wake-up reads about 50 lines; a flood is read without waiting
+BATCH_S, BATCH_BYTES = 0.05, 1 << 16
 #: pipe capacity asked for Zenoh's log (bytes; Linux's default ceiling for a user)
 PIPE_BYTES = 1 << 20
 _F_SETPIPE_SZ = 1031
@@ -231,6 +234,8 @@ def _read_counts(subjects: list[dict], pass_on: bool) -> None:
             if pass_on and others:
                 sys.stderr.write("".join(f"{line}\n" for line in others))
                 sys.stderr.flush()
+            if len(chunk) < BATCH_BYTES:  # let lines gather: one wake-up per batch, not line
+                time.sleep(BATCH_S)
         now = time.monotonic()
         if now >= due:
             sent, due = _send(counter, sent), now + SNAPSHOT_S
