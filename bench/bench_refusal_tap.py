@@ -9,6 +9,11 @@ the last put received; the difference between the two listener runs is the tap's
 the process that enforces (Zenoh writing the lines, the reader's start), the reader's
 time is its own (about 0.4 s of it is Python starting). CPU time, not wall time, so a
 loaded machine changes these figures less than a timing would, but it still does.
+
+Then a flood of puts the listener's access control denies, sent as fast as the listener
+takes them: how long it takes without the tap and with it (Zenoh then formats and writes
+a line per denial), how many the tap counted and how many lines it skipped (a reader
+more than 32 MiB behind skips, and estimates what it skipped).
 """
 
 from __future__ import annotations
@@ -64,6 +69,49 @@ def _listen(keys: str, endpoint: str, n: int, tap: bool) -> None:
     session.close()
 
 
+def _flooded(keys: str, endpoint: str, tap: bool) -> None:
+    """A listener that only refuses: it reports its counts when told on stdin."""
+    import zenoh
+
+    config = _config(keys, "gateway", "listen", endpoint)
+    reader = None
+    if tap:
+        from valter.bus.refusal_tap import RefusalTap
+
+        reader = RefusalTap.install("bench", config)
+    session = zenoh.open(config)
+    sub = session.declare_subscriber(KEY, lambda _s: None)
+    print("ready", flush=True)
+    sys.stdin.readline()
+    out = {}
+    if reader is not None:
+        reader.close()
+        summary = reader.summary()
+        out = {"counted": summary["refused"].get("acl_denied", 0),
+               "lost_lines": summary.get("lost_lines", 0)}  # fmt: skip
+    print(json.dumps(out), flush=True)
+    sub.undeclare()
+    session.close()
+
+
+def _flood(keys: str, endpoint: str, n: int) -> None:
+    """The operator's session putting ``n`` times on the probe's key, as fast as it can
+    (congestion control BLOCK: as fast as the listener takes them)."""
+    import zenoh
+
+    session = zenoh.open(_config(keys, "operator", "connect", endpoint))
+    publisher = session.declare_publisher(KEY, congestion_control=zenoh.CongestionControl.BLOCK)
+    while not list(session.info.peers_zid()):
+        time.sleep(0.01)
+    time.sleep(0.5)
+    start = time.monotonic()
+    for _ in range(n):
+        publisher.put(b"x" * 100)
+    print(json.dumps({"send_s": time.monotonic() - start}), flush=True)
+    time.sleep(3.0)  # what is still queued goes out before the session closes
+    session.close()
+
+
 def _send(keys: str, endpoint: str, n: int, rate: float) -> None:
     import zenoh
 
@@ -100,20 +148,49 @@ def _one(keys: str, n: int, rate: float, tap: bool) -> dict:
         listener.wait(30)
 
 
+def _one_flood(keys: str, n: int, tap: bool) -> dict:
+    from valter.bus import free_port
+
+    endpoint = f"tls/localhost:{free_port()}"
+    me = [sys.executable, "-m", "bench.bench_refusal_tap"]
+    listener = subprocess.Popen(
+        [*me, "flooded", keys, endpoint, str(n), "1" if tap else "0"],
+        stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    try:
+        assert listener.stdout.readline() == "ready\n", "the listener did not start"
+        sender = subprocess.run(
+            [*me, "flood", keys, endpoint, str(n)], capture_output=True, text=True, timeout=600
+        )
+        listener.stdin.write("done\n")
+        listener.stdin.flush()
+        return {**json.loads(sender.stdout), **json.loads(listener.stdout.readline())}
+    finally:
+        listener.wait(30)
+
+
 def run(quick: bool = False) -> str:
     from valter.security import init_keystore
 
-    n, rate = (2000, 1000.0) if quick else (20000, 2000.0)
+    n, rate, flood = (2000, 1000.0, 20000) if quick else (20000, 2000.0, 300000)
     with tempfile.TemporaryDirectory() as tmp:
         init_keystore(tmp, "bench", ["ultrasound/ultrasound0"])
         without, with_tap = _one(tmp, n, rate, False), _one(tmp, n, rate, True)
+        flood_without, flood_with = _one_flood(tmp, flood, False), _one_flood(tmp, flood, True)
     return (
         f"{n} allowed puts at {rate:g} Hz into a mutual-TLS + ACL listener "
         f"(`python -m bench refusal_tap`):\n\n"
         "| | listener CPU (s) | reader CPU (s) | log lines read |\n|---|---|---|---|\n"
         f"| without the tap | {without['listener_cpu_s']:.2f} | - | - |\n"
         f"| with the tap | {with_tap['listener_cpu_s']:.2f} | {with_tap['reader_cpu_s']:.2f} "
-        f"| {with_tap['lines']} |\n"
+        f"| {with_tap['lines']} |\n\n"
+        f"A flood: the operator's session puts {flood} times on the probe's key as fast as "
+        "the listener takes them (congestion control BLOCK); every put is denied:\n\n"
+        "| | time to send (s) | denials counted | lines skipped (estimate) |\n"
+        "|---|---|---|---|\n"
+        f"| without the tap | {flood_without['send_s']:.1f} | - | - |\n"
+        f"| with the tap | {flood_with['send_s']:.1f} | {flood_with['counted']} "
+        f"| {flood_with['lost_lines']} |\n"
     )
 
 
@@ -121,5 +198,9 @@ if __name__ == "__main__":
     command, keys, endpoint, count = sys.argv[1:5]
     if command == "listen":
         _listen(keys, endpoint, int(count), sys.argv[5] == "1")
+    elif command == "flooded":
+        _flooded(keys, endpoint, sys.argv[5] == "1")
+    elif command == "flood":
+        _flood(keys, endpoint, int(count))
     else:
         _send(keys, endpoint, int(count), float(sys.argv[5]))

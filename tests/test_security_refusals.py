@@ -124,6 +124,33 @@ def test_the_detail_is_bounded() -> None:
     assert sum(detail.values()) == counter.counts["acl_denied"] == MAX_DETAILS + 50
 
 
+def test_the_reader_skips_a_flood_it_cannot_keep_up_with_and_estimates_it(monkeypatch) -> None:
+    """Zenoh's writes never wait for the reader: what the reader has not read beyond its
+    bound is skipped, the file emptied, and the skipped lines estimated (lost_lines)."""
+    import io
+    import os
+
+    from valter.bus import refusal_tap
+
+    monkeypatch.setattr(refusal_tap, "READ_BYTES", 1 << 14)
+    monkeypatch.setattr(refusal_tap, "MAX_BEHIND_BYTES", 1 << 16)
+    log = os.memfd_create("test-log")
+    flood = (verdict(TLS_PEER, "Put") + "\n").encode() * 2000  # about 440 KB
+    os.write(log, flood)
+    lifeline_r, lifeline_w = os.pipe()
+    os.close(lifeline_w)  # ended at once: one pass, then the last snapshot
+    out = io.StringIO()
+    try:
+        refusal_tap.read_counts(log, [], lifeline=lifeline_r, out=out)
+        size = os.fstat(log).st_size
+    finally:
+        os.close(log)
+        os.close(lifeline_r)
+    last = json.loads(out.getvalue().splitlines()[-1])
+    counted, lost = last["refused"]["acl_denied"], last["lost_lines"]
+    assert size == 0 and 0 < counted < 2000 and abs(counted + lost - 2000) <= 2, last
+
+
 TAPPED = textwrap.dedent("""
     import json, sys, time
     from valter.bus import config_from_file

@@ -1,23 +1,28 @@
 """Count Zenoh's refusals in the process that enforces them (valter.bus.refusal_log).
 
 Zenoh writes its log to descriptor 1 (Rust's standard output), one line per event.
-:meth:`RefusalTap.install` gives it a pipe there instead and a reader of its own: a
-small child process (``python -m valter.bus.refusal_tap``) that counts the lines and
-writes a JSON snapshot of the counts at most every :data:`SNAPSHOT_S`; Python's
-:data:`sys.stdout` moves to a copy of the original descriptor, so the process's own
-output (``--json-summary``) goes where it went. The reader is a process, not a thread:
-it never takes this process's GIL, so the loop does not wait for it, and a Zenoh thread
-writing a line while holding the GIL cannot deadlock with it. The parent reads the
-latest snapshot without blocking (:meth:`RefusalTap.poll`).
+:meth:`RefusalTap.install` points descriptor 1 at an anonymous in-memory file
+(``memfd_create``, opened for appending) instead, and starts a small reader process
+(``python -m valter.bus.refusal_tap``) that reads the file behind Zenoh, counts the
+lines, empties the file when it has read it all, and writes a JSON snapshot of the counts
+at most every :data:`SNAPSHOT_S`; Python's :data:`sys.stdout` moves to a copy of the
+original descriptor, so the process's own output (``--json-summary``) goes where it went.
+
+Nothing waits for the reader: Zenoh's writes to a memory file never block, the reader is
+a process (it never takes this process's GIL), and the parent reads the latest snapshot
+without blocking (:meth:`RefusalTap.poll`). A reader that falls more than
+:data:`MAX_BEHIND_BYTES` behind (a flood faster than it reads) skips what it has not read
+and reports an estimate of the lines it skipped (``lost_lines``): the counts are then a
+lower bound, and the file's memory stays bounded. The reader's standard input is a pipe
+from the parent that is never written: its end (the parent closed it in :meth:`close`,
+or died) ends the reader after a last read.
 
 Limits: the log of one process is one global subscriber, set once; a process that set
 its own (``zenoh.init_log_from_env_or`` elsewhere) is not counted. ``RUST_LOG`` in the
 environment is kept: its directives are added to the tap's, and the lines that are not
 refusals go to standard error (which is where a user who asked for Zenoh's log gets it).
-Every message through the access control costs a trace line (about 250 bytes) in Zenoh
-and the reader; a reader that falls behind 1 MiB (the pipe) makes Zenoh's threads wait.
-The child ends when the parent closes the pipe (or dies); a child that died is noticed at
-the next :meth:`poll` and Zenoh's log then goes to /dev/null.
+A reader that died is noticed at the next :meth:`poll`, and Zenoh's log then goes to
+/dev/null.
 """
 
 from __future__ import annotations
@@ -40,12 +45,15 @@ from valter.bus.refusal_log import DIRECTIVES, RefusalCounter
 SNAPSHOT_S = 0.2
 #: where a router's tap answers (a robot name cannot start with "_": no robot's key)
 ROUTER_KEY = "valter/_router/refusals"
-#: the reader waits this long after a read smaller than BATCH_BYTES (s): at a 1 kHz line
-#: rate one wake-up reads about 50 lines; a flood is read without waiting
-BATCH_S, BATCH_BYTES = 0.05, 1 << 16
-#: pipe capacity asked for Zenoh's log (bytes; Linux's default ceiling for a user)
-PIPE_BYTES = 1 << 20
-_F_SETPIPE_SZ = 1031
+#: the reader looks at the file this often (s): at a 1 kHz line rate one look reads about
+#: 50 lines, so the reader wakes 20 times a second whatever the rate
+BATCH_S = 0.05
+#: the reader reads the log file in pieces of this size (bytes)
+READ_BYTES = 1 << 20
+#: unread log beyond this is skipped (and estimated in lines): the file's memory bound
+MAX_BEHIND_BYTES = 32 << 20
+#: the reader empties the file once it has read this much of it and all of it (bytes)
+EMPTY_AT_BYTES = 4 << 20
 
 if TYPE_CHECKING:
     import zenoh
@@ -80,15 +88,15 @@ class RefusalTap:
         subjects = json.loads(config.get_json("access_control/subjects")) or []
         sys.stdout.flush()
         user = os.environ.get("RUST_LOG")
+        log = os.memfd_create("valter-zenoh-log", os.MFD_CLOEXEC)
+        fcntl.fcntl(log, fcntl.F_SETFL, fcntl.fcntl(log, fcntl.F_GETFL) | os.O_APPEND)
         child = subprocess.Popen(
-            [sys.executable, "-m", "valter.bus.refusal_tap", json.dumps(subjects),
+            [sys.executable, "-m", "valter.bus.refusal_tap", str(log), json.dumps(subjects),
              *(["--pass-on"] if user else [])],
-            stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+            stdin=subprocess.PIPE, stdout=subprocess.PIPE, pass_fds=(log,),
         )  # fmt: skip
-        with contextlib.suppress(OSError):  # a smaller pipe only delays Zenoh sooner
-            fcntl.fcntl(child.stdin.fileno(), _F_SETPIPE_SZ, PIPE_BYTES)
-        _move_stdout(child.stdin.fileno())
-        child.stdin.close()
+        _move_stdout(log)
+        os.close(log)
         saved = {k: os.environ.get(k) for k in ("RUST_LOG", "NO_COLOR")}
         os.environ["NO_COLOR"] = "1"  # plain lines, no terminal colours
         os.environ["RUST_LOG"] = f"{user},{DIRECTIVES}" if user else DIRECTIVES
@@ -130,12 +138,12 @@ class RefusalTap:
 
     def close(self, timeout_s: float = 2.0) -> dict:
         """The final counts: Zenoh's log goes to /dev/null from now on, the reader counts
-        what it still holds, reports and ends (waited for up to ``timeout_s``)."""
+        what the file still holds, reports and ends (waited for up to ``timeout_s``)."""
         with self._lock:
             if not self.lost:
                 self.lost = self.closed = True
                 _park_zenoh_log()
-                os.set_blocking(self._fd, True)
+                self._child.stdin.close()  # the reader's signal to finish
                 deadline = time.monotonic() + timeout_s
                 while (left := deadline - time.monotonic()) > 0:
                     if not select.select([self._fd], [], [], left)[0]:
@@ -157,13 +165,16 @@ class RefusalTap:
 
     def summary(self) -> dict:
         """The counts for a summary: ``refused`` (reason -> n), ``detail``, ``where``,
-        ``log_lines`` (Zenoh's lines read: the tap's cost), and ``lost`` when the reader
-        died before :meth:`close` (the counts stop there)."""
+        ``log_lines`` (Zenoh's lines read: the tap's cost), ``lost_lines`` when the
+        reader skipped lines (an estimate; the counts are a lower bound), and ``lost``
+        when the reader died before :meth:`close` (the counts stop there)."""
         latest = self.poll()
         out = {
             "refused": latest["refused"], "detail": latest["detail"], "where": self.where,
             "log_lines": latest.get("lines", 0),
         }  # fmt: skip
+        if latest.get("lost_lines"):
+            out["lost_lines"] = latest["lost_lines"]  # skipped in a flood: a lower bound
         if self.lost and not self.closed:
             out["lost"] = True
         return out
@@ -216,42 +227,60 @@ def _park_zenoh_log() -> None:
     os.close(null)
 
 
-def _read_counts(subjects: list[dict], pass_on: bool) -> None:
-    """The child: count standard input's lines, write the counts to standard output
-    when they changed, at most every :data:`SNAPSHOT_S` and at the end."""
+def read_counts(
+    log: int, subjects: list[dict], pass_on: bool = False, lifeline: int = 0, out=None
+) -> None:
+    """The reader: count the lines of the log file ``log`` as Zenoh appends them, empty
+    it when all of it is read, write the counts to ``out`` (standard output) when they
+    changed (at most every :data:`SNAPSHOT_S`), until ``lifeline`` (standard input)
+    ends; ``pass_on`` writes the other lines to standard error."""
+    out = out or sys.stdout
     counter = RefusalCounter(subjects)
-    fd = sys.stdin.fileno()
-    pending, sent, due = b"", "", 0.0
+    offset, pending, read_bytes, skipped_bytes = 0, b"", 0, 0
+    sent, due = "", 0.0
     while True:
-        ready, _, _ = select.select([fd], [], [], SNAPSHOT_S)
-        if ready:
-            chunk = os.read(fd, PIPE_BYTES)
-            if not chunk:
-                break
+        ending = bool(select.select([lifeline], [], [], BATCH_S)[0]) and not os.read(lifeline, 1)
+        for _ in range(MAX_BEHIND_BYTES // READ_BYTES):  # then the others get their turn
+            chunk = os.pread(log, READ_BYTES, offset)
+            offset, read_bytes = offset + len(chunk), read_bytes + len(chunk)
             *lines, pending = (pending + chunk).split(b"\n")
-            pending = pending[-PIPE_BYTES:]  # Zenoh ends its lines; this only bounds
+            pending = pending[-READ_BYTES:]  # Zenoh ends its lines; this only bounds
             others = counter.feed(line.decode("utf-8", "replace") for line in lines)
             if pass_on and others:
                 sys.stderr.write("".join(f"{line}\n" for line in others))
                 sys.stderr.flush()
-            if len(chunk) < BATCH_BYTES:  # let lines gather: one wake-up per batch, not line
-                time.sleep(BATCH_S)
+            if len(chunk) < READ_BYTES:
+                break
+        size = os.fstat(log).st_size
+        if size - offset > MAX_BEHIND_BYTES:  # a flood: skip to now, estimate what was lost
+            skipped_bytes += size - offset
+            os.ftruncate(log, 0)
+            offset, pending = 0, b""
+        elif offset >= EMPTY_AT_BYTES and offset >= size:
+            os.ftruncate(log, 0)  # lines appended since the read above are not counted
+            offset = 0
         now = time.monotonic()
-        if now >= due:
-            sent, due = _send(counter, sent), now + SNAPSHOT_S
-    _send(counter, sent)
+        if now >= due or ending:
+            per_line = read_bytes / counter.lines if counter.lines else 250.0
+            lost = round(skipped_bytes / per_line)
+            sent, due = _send(counter, sent, lost, out), now + SNAPSHOT_S
+        if ending:
+            return
 
 
-def _send(counter: RefusalCounter, sent: str) -> str:
+def _send(counter: RefusalCounter, sent: str, lost_lines: int, out) -> str:
     """Write the counts if they changed since ``sent``; the text written last."""
-    text = json.dumps({**counter.snapshot(), "lines": counter.lines})
+    snapshot = {**counter.snapshot(), "lines": counter.lines}
+    if lost_lines:
+        snapshot["lost_lines"] = lost_lines
+    text = json.dumps(snapshot)
     if text != sent:
-        sys.stdout.write(text + "\n")
-        sys.stdout.flush()
+        out.write(text + "\n")
+        out.flush()
     return text
 
 
 if __name__ == "__main__":
-    signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent stops; the pipe's end stops us
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent stops; stdin's end stops us
     with contextlib.suppress(BrokenPipeError):
-        _read_counts(json.loads(sys.argv[1]), sys.argv[2:] == ["--pass-on"])
+        read_counts(int(sys.argv[1]), json.loads(sys.argv[2]), sys.argv[3:] == ["--pass-on"])
