@@ -216,3 +216,31 @@ def alive(pid: int) -> bool:
     except OSError:
         return False
     return state != "Z"
+
+
+FULL = textwrap.dedent("""
+    import sys
+    from valter.bus import config_from_file
+    from valter.bus.refusal_tap import RefusalTap
+    from valter.entry import entry_point
+
+    @entry_point("tapped")
+    def main(argv=None):
+        RefusalTap.install("test", config_from_file(sys.argv[1]))
+        print("a summary")
+        return 0
+
+    sys.exit(main())
+""")
+
+
+def test_a_full_stdout_with_the_tap_is_one_line_and_exit_1(deployment: Deployment) -> None:
+    """The tap moves stdout off descriptor 1; a failed write still ends as the entry
+    point promises (valter.entry), with nothing left to raise at exit."""
+    with open("/dev/full", "w") as full:
+        done = subprocess.run(
+            [sys.executable, "-c", FULL, str(deployment.zenoh_config("gateway"))],
+            stdout=full, stderr=subprocess.PIPE, text=True, timeout=60,
+        )  # fmt: skip
+    assert done.returncode == 1, done.stderr
+    assert done.stderr.strip() == "tapped: cannot write to stdout: No space left on device"

@@ -89,10 +89,15 @@ def guard_standard_streams() -> None:
 
 
 def park_stdout() -> None:
-    """After a failed write: point descriptor 1 at /dev/null, so that what is still
-    buffered is flushed there at exit instead of raising again."""
+    """After a failed write: point stdout's descriptor (1, or the one it moved to:
+    valter.bus.refusal_tap) at /dev/null, so that what is still buffered is flushed there
+    at exit instead of raising again."""
+    try:
+        fd = sys.stdout.fileno()
+    except (AttributeError, OSError, ValueError):
+        fd = 1
     null = os.open(os.devnull, os.O_WRONLY)
-    os.dup2(null, 1)
+    os.dup2(null, fd)
     os.close(null)
 
 
