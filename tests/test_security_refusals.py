@@ -244,3 +244,50 @@ def test_a_full_stdout_with_the_tap_is_one_line_and_exit_1(deployment: Deploymen
         )  # fmt: skip
     assert done.returncode == 1, done.stderr
     assert done.stderr.strip() == "tapped: cannot write to stdout: No space left on device"
+
+
+class CountsOnly:
+    """A tap that has counted (the gateway's own is a process-wide singleton)."""
+
+    def summary(self) -> dict:
+        detail = {"acl_denied": {f"put {KEY} from operator": 3}}
+        return {"refused": {"acl_denied": 3}, "detail": detail, "where": "here"}
+
+    def close(self) -> dict:
+        return {}
+
+
+def test_the_status_query_shows_zenohs_refusals(monkeypatch) -> None:
+    """The operator's status query carries the counts as zenoh_refused_<reason>."""
+    import threading
+
+    from gateway.telemetry import Telemetry
+    from valter.bus import GatewayStatus, free_port, loopback_config, query_json, refusal_tap
+
+    monkeypatch.setattr(refusal_tap, "_tap", CountsOnly())
+    port = free_port()
+    gateway_side = zenoh.open(loopback_config(port))
+    operator = zenoh.open(loopback_config(None, [port]))
+    status = GatewayStatus(
+        robot="puma", stamp_ns=0, state="idle", uptime_s=0.0, cycles=0,
+        counters={"rejected_unsigned": 2}, message="",
+    )  # fmt: skip
+    telemetry = Telemetry(gateway_side, "puma", (), lambda: status, time.monotonic(), print)
+    answers: list = []
+    asking = threading.Thread(
+        target=lambda: answers.extend(query_json(operator, "valter/puma/gateway/status", 10.0))
+    )
+    try:
+        time.sleep(0.5)  # the link
+        asking.start()
+        while asking.is_alive():
+            telemetry.answer_queries()
+            time.sleep(0.01)
+        assert telemetry.refusals()["refused"] == {"acl_denied": 3}
+    finally:
+        telemetry.close()
+        operator.close()
+        gateway_side.close()
+    assert answers and answers[0]["counters"] == {
+        "rejected_unsigned": 2, "zenoh_refused_acl_denied": 3
+    }  # fmt: skip
