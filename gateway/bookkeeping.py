@@ -65,7 +65,10 @@ class Bookkeeping:
 
     # --- sessions and cycles ---------------------------------------------------------
     def begin_session(self) -> None:
-        self.stall.resume()  # watched only while ALTER runs: idle, it would cost CPU
+        if self.config.clock == "wall":
+            # watched only while ALTER runs on the wall clock: idle it would cost CPU, and
+            # in lockstep no deadline applies (gateway.deadline), so there is nothing to class
+            self.stall.resume()
         self._session_cycles = 0
         self.deadline.begin()
         self.stats.controller.begin()

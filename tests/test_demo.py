@@ -3,8 +3,6 @@
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 
 KEYS = {
     "cycles",
@@ -18,17 +16,11 @@ KEYS = {
 }
 
 
-def test_demo_writes_summary_plots_program_and_recordings(tmp_path) -> None:
-    out = tmp_path / "demo-out"
-    result = subprocess.run(
-        [sys.executable, "-m", "valter.cli", "demo", "--rings", "1", "--out", str(out)],
-        capture_output=True,
-        text=True,
-        timeout=240,
-        check=False,
-    )
-    assert result.returncode == 0, result.stderr[-3000:]
-    assert "standoff error RMS with ALTER" in result.stdout
+def test_demo_writes_summary_plots_program_and_recordings(demo_one_ring) -> None:
+    out = demo_one_ring
+    rc = int((out.parent / "demo.rc").read_text())
+    assert rc == 0, (out.parent / "demo.stderr").read_text()[-3000:]
+    assert "standoff error RMS with ALTER" in (out.parent / "demo.stdout").read_text()
     summary = json.loads((out / "summary.json").read_text())
     assert summary.keys() >= KEYS
     assert summary["cycles"] > 100 and summary["misses"] == 0

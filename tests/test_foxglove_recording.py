@@ -40,15 +40,11 @@ def layout_topics(node) -> set[str]:
 
 
 @pytest.fixture(scope="module")
-def demo_recording(tmp_path_factory) -> Path:
-    out = tmp_path_factory.mktemp("demo")
-    result = subprocess.run(
-        [sys.executable, "-m", "valter.cli", "demo", "--rings", "1", "--skip-uncorrected",
-         "--out", str(out)],
-        capture_output=True, text=True, timeout=300, check=False,
-    )  # fmt: skip
-    assert result.returncode == 0, result.stderr[-3000:]
-    return out / "with-alter.mcap"
+def demo_recording(demo_one_ring) -> Path:
+    """The recording of the corrected scan of ``valter demo --rings 1`` (tests/conftest.py)."""
+    rc = int((demo_one_ring.parent / "demo.rc").read_text())
+    assert rc == 0, (demo_one_ring.parent / "demo.stderr").read_text()[-3000:]
+    return demo_one_ring / "with-alter.mcap"
 
 
 def test_the_demos_own_recording_has_every_channel_of_the_shipped_layout(demo_recording):
