@@ -12,8 +12,8 @@ next cycle's preparation, the bookkeeping (:class:`gateway.bookkeeping.Bookkeepi
 remaining samples, a garbage collection, the status queries and the recording's chunk
 check.
 
-A lost port closes the transport and reopens the same path with exponential backoff,
-then restarts the link; a link restart or ALTER_END from the controller drops the
+A lost port closes the transport and reopens the same path with exponential backoff
+(gateway.port), then restarts the link; a link restart or ALTER_END from the controller drops the
 session. SIGINT/SIGTERM end ALTER (ALTER_END, waiting up to 1 s for the controller's
 answer), flush the recording and return 0.
 """
@@ -23,7 +23,6 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import gc
-import logging
 import signal
 import sys
 import time
@@ -35,13 +34,14 @@ from gateway.correction import Measurement
 from gateway.dispatch import Dispatch
 from gateway.feedback import JointFeedback
 from gateway.intake import LockstepWait, SampleIntake, Verifier
+from gateway.port import PortKeeper
 from gateway.recorder import GatewayRecorder
 from gateway.records import CycleRecord
 from gateway.reply import ReplyPath
 from gateway.safety import SampleGate
 from gateway.slack import SLICE_BUDGET_NS, GarbageCollection, Slack
 from gateway.timing_log import LoopTimes
-from gateway.transport import Backoff, SerialTransport
+from gateway.transport import SerialTransport
 from valter import realtime
 from valter.protocol import CycleRequest
 
@@ -79,13 +79,14 @@ class Gateway(Dispatch):
             gate, verifier, self.recorder.write_sample if self.recorder else None
         )
         self.path = ReplyPath(config, JointFeedback())
-        self.transport: SerialTransport | None = None
         self._zenoh = None
-        self._connecting: asyncio.Task | None = None
-        self._backoff = Backoff(config.reopen_initial_s, config.reopen_max_s)
         self._loop: asyncio.AbstractEventLoop | None = None
         self.slack = Slack(lambda f: self._loop.call_soon(self.times.run, self.slack, f))
         self.times = LoopTimes.of(config.timing_log, config.realtime_priority, self.slack)
+        self.port = PortKeeper(
+            config, self.books, self.times.reader(self._on_data), self._port_opened,
+            self._port_lost, lambda: self._stop is None or self._stop.is_set(),
+        )  # fmt: skip
         self._stop: asyncio.Event | None = None
         self._alter_ended: asyncio.Event | None = None
         self._timer: asyncio.TimerHandle | None = None
@@ -128,9 +129,9 @@ class Gateway(Dispatch):
             self._sample_tick()
             if cfg.duration_s:
                 loop.call_later(cfg.duration_s, self.request_stop, "duration reached")
-            self._connecting = asyncio.create_task(self._connect())
+            self.port.open(loop)
             await self._stop.wait()
-            self._connecting.cancel()
+            self.port.cancel()
             await self._end_alter_on_exit()
             await asyncio.sleep(LINGER_S)  # acknowledge the controller's last messages
             self.slack.run_all()
@@ -152,8 +153,7 @@ class Gateway(Dispatch):
     def _close(self) -> None:
         if self._timer is not None:
             self._timer.cancel()
-        if self.transport is not None:
-            self.transport.close()
+        self.port.close()
         if self.books.telemetry is not None:
             self.books.telemetry.close()
         if self._zenoh is not None:
@@ -162,44 +162,24 @@ class Gateway(Dispatch):
         self.times.close()
         self.books.close(self.summary())
 
-    # --- the port --------------------------------------------------------------------
-    async def _connect(self, wait_s: float = 0.0) -> None:
-        """Open the port after ``wait_s``, retrying with exponential backoff (logged once
-        per backoff step, not per retry); then start the link."""
-        await asyncio.sleep(wait_s)
-        while True:
-            try:
-                self.transport = SerialTransport(
-                    self._loop, self.config.port, self.config.baud,
-                    self.times.reader(self._on_data), self._on_lost,
-                )  # fmt: skip
-                break
-            except OSError as exc:  # valter.line.LineError: absent or refused, may come back
-                self.books.count("port_open_failures")
-                delay, step = self._backoff.failed()
-                if step:
-                    msg = f"cannot open {self.config.port}: {exc}; retrying in {delay:g} s"
-                    self.books.event("port", msg, logging.WARNING)
-                await asyncio.sleep(delay)
-        self._backoff.opened()
-        self.books.count("port_opened")
-        self.books.event("port", f"opened {self.config.port}")
+    # --- the port (gateway.port) ------------------------------------------------------
+    @property
+    def transport(self) -> SerialTransport | None:
+        return self.port.transport
+
+    @transport.setter
+    def transport(self, transport: SerialTransport | None) -> None:
+        self.port.transport = transport
+
+    def _port_opened(self) -> None:
         self.books.state = "linking"
         self.session.start(time.monotonic())
         self._flush()
 
-    def _on_lost(self, reason: str) -> None:
-        self.books.count("port_lost")
-        wait_s, step = self._backoff.lost()
-        if step:
-            msg = f"lost {self.config.port}: {reason}; reopening in {wait_s:g} s"
-            self.books.event("port", msg, logging.WARNING)
-        self.transport = None
+    def _port_lost(self, reason: str) -> None:
         self.session.link.halt()
         self.session.alter = None  # lost with the line
         self.drop_session("port lost")
-        if self._stop is not None and not self._stop.is_set():
-            self._connecting = self._loop.create_task(self._connect(wait_s))
 
     def _flush(self) -> None:
         wire = self.session.data_to_send()
