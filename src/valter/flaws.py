@@ -16,6 +16,16 @@ JSON forms (the workpiece file's ``flaws`` list)::
     {"type": "flat_bottom_hole", "height_mm": 60, "angle_deg": 180,
      "diameter_mm": 4, "depth_mm": 12}
     {"type": "delamination", "height_mm": [100, 120], "angle_deg": [150, 200], "depth_mm": 6}
+
+A mesh part's flaw (:class:`MeshFlatBottomHole`, the ``flaws`` of a ``{"type": "mesh"}``
+workpiece, :class:`valter.planning.mesh_workpiece.MeshWorkpiece`) is given in the model
+file's own frame (mm): ``point_mm``, a point of the scanned surface (within
+:data:`ON_SURFACE_MM` of it; it is moved onto the nearest surface point), the disc's
+``diameter_mm`` and its ``depth_mm`` below that point along the surface's inward normal;
+the disc lies parallel to the surface there::
+
+    {"type": "flat_bottom_hole", "point_mm": [-33, -40, 4], "diameter_mm": 10,
+     "depth_mm": 2}
 """
 
 from __future__ import annotations
@@ -110,6 +120,59 @@ class Delamination:
 
 
 Flaw = FlatBottomHole | Delamination
+
+ON_SURFACE_MM = 1.0
+"""How far a mesh flaw's ``point_mm`` may lie from the part's surface (mm)."""
+
+
+@dataclass(frozen=True)
+class MeshFlatBottomHole:
+    """A flat-bottom hole's disc under a mesh part's surface: ``point_mm`` (the model's
+    frame, mm) on the surface above its centre, ``diameter_mm``, ``depth_mm`` below the
+    surface along the inward normal there."""
+
+    point_mm: tuple[float, float, float]
+    diameter_mm: float
+    depth_mm: float
+
+    def __post_init__(self) -> None:
+        if not self.diameter_mm > 0:
+            raise ValueError(f"flaw diameter_mm is {self.diameter_mm!r}; allowed: > 0 mm")
+        if not self.depth_mm > 0:
+            raise ValueError(
+                f"flaw depth_mm is {self.depth_mm!r} at point_mm {list(self.point_mm)}; "
+                "allowed: > 0 mm below the surface"
+            )
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "type": "flat_bottom_hole",
+            "point_mm": list(self.point_mm),
+            "diameter_mm": self.diameter_mm,
+            "depth_mm": self.depth_mm,
+        }
+
+
+def mesh_flaw_from_dict(data: Mapping[str, Any]) -> MeshFlatBottomHole:
+    """A mesh part's flaw from its JSON form (see the module docstring); ValueError names
+    what is wrong."""
+    names = ("point_mm", "diameter_mm", "depth_mm")
+    if not isinstance(data, Mapping) or data.get("type") != "flat_bottom_hole":
+        raise ValueError(f"mesh flaw {data!r}; allowed: an object with type flat_bottom_hole")
+    extra, missing = set(data) - set(names) - {"type"}, set(names) - set(data)
+    if extra or missing:
+        raise ValueError(
+            f"mesh flaw flat_bottom_hole: unknown {sorted(extra)} / missing {sorted(missing)}; "
+            f"allowed keys: {list(names)}"
+        )
+    point = data["point_mm"]
+    if not isinstance(point, list | tuple) or len(point) != 3:
+        raise ValueError(f"flaw point_mm is {point!r}; allowed: [x, y, z] in mm")
+    xyz = tuple(_finite("point_mm", v) for v in point)
+    return MeshFlatBottomHole(
+        xyz, _finite("diameter_mm", data["diameter_mm"]), _finite("depth_mm", data["depth_mm"])
+    )  # type: ignore[arg-type]
+
 
 _FIELDS = {
     "flat_bottom_hole": ("height_mm", "angle_deg", "diameter_mm", "depth_mm"),

@@ -154,6 +154,14 @@ class Cylinder:
         angle = np.degrees(np.arctan2(w @ self._side, w @ self._ref))
         return height, angle
 
+    def flaw_cover(
+        self, points_mm: np.ndarray, hit_mm: np.ndarray, beam: np.ndarray
+    ) -> list[tuple[np.ndarray, float]]:
+        """Per planted flaw: which of ``points_mm`` (N x 3 across the beam's spot on the
+        surface, WORLD mm) lie over it, and its depth (mm; refraction is not modelled)."""
+        height, angle = self.surface_coords(points_mm)
+        return [(f.covers(height, angle, self.radius_mm), f.depth_mm) for f in self.flaws]
+
     def exit_distance(self, point_mm: np.ndarray, direction: np.ndarray) -> float:
         """Path length (mm) from ``point_mm`` (on or inside the cylinder) along the unit
         ``direction`` to where the ray leaves it: the far wall the A-scan's back echo

@@ -5,18 +5,26 @@
 A model file is in the part's own frame (mm); :meth:`MeshWorkpiece.load` places it in
 WORLD by ``at_mm`` (where the part's origin goes) and ``yaw_deg`` (a turn about WORLD +Z,
 applied first). Ray casting uses trimesh's ray-triangle intersector (rtree for candidates).
+
+Planted flaws (:class:`valter.flaws.MeshFlatBottomHole`, the JSON's ``flaws``, in the model
+file's frame) become discs in WORLD (:class:`PlacedDisc`) that move with the part; the
+simulated A-scan (:mod:`valter.sensors.ascan`) sees them through :meth:`MeshWorkpiece.
+flaw_cover`, the back wall through :meth:`MeshWorkpiece.exit_distance`. The material's
+``sound_speed_m_s`` (default 5920 m/s, steel) sets the echoes' delays.
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import trimesh
 
+from valter.flaws import ON_SURFACE_MM, MeshFlatBottomHole, mesh_flaw_from_dict
 from valter.workpiece import Hit, tilt_rotation
 
 MODEL_SUFFIXES = (".stl", ".obj", ".ply")
@@ -57,9 +65,24 @@ def read_mesh(path: str | Path) -> trimesh.Trimesh:
     return mesh
 
 
+@dataclass(frozen=True)
+class PlacedDisc:
+    """A planted flaw's reflector in WORLD: centre (mm), the outward unit normal of the
+    surface above it (the disc is normal to it), radius (mm)."""
+
+    centre_mm: np.ndarray
+    normal: np.ndarray
+    radius_mm: float
+
+    def moved(self, rotation: np.ndarray, translation_mm: np.ndarray) -> PlacedDisc:
+        return PlacedDisc(rotation @ self.centre_mm + translation_mm, rotation @ self.normal,
+                          self.radius_mm)  # fmt: skip
+
+
 class MeshWorkpiece:
     """A mesh in WORLD (mm). ``file``/``sha256``/``pose`` only describe where it came from
-    (for :meth:`to_dict`)."""
+    (for :meth:`to_dict`); ``flaws`` (the model's frame) and ``discs`` (the same in WORLD)
+    are its planted flaws, ``sound_speed_m_s`` its material's."""
 
     def __init__(
         self,
@@ -68,10 +91,19 @@ class MeshWorkpiece:
         file: str | None = None,
         sha256: str | None = None,
         pose: dict[str, Any] | None = None,
+        flaws: Sequence[MeshFlatBottomHole] = (),
+        discs: Sequence[PlacedDisc] = (),
+        sound_speed_m_s: float = 5920.0,
     ) -> None:
         self.mesh = mesh
         self.file, self.sha256 = file, sha256
         self.pose = pose or {"at_mm": [0.0, 0.0, 0.0], "yaw_deg": 0.0}
+        if len(flaws) != len(discs):
+            raise ValueError("a mesh part needs one placed disc per flaw (use with_flaws)")
+        self.flaws, self.discs = tuple(flaws), tuple(discs)
+        if not (math.isfinite(sound_speed_m_s) and 100.0 <= sound_speed_m_s <= 20_000.0):
+            raise ValueError(f"sound_speed_m_s is {sound_speed_m_s!r}; allowed: 100..20000")
+        self.sound_speed_m_s = float(sound_speed_m_s)
         self._rays = trimesh.ray.ray_triangle.RayMeshIntersector(mesh)
 
     @classmethod
@@ -96,24 +128,39 @@ class MeshWorkpiece:
         """``{"type": "mesh", "file", "sha256", "pose"}``: ``pose`` holds ``at_mm`` and
         ``yaw_deg`` and, for a part moved since (:meth:`transformed`), ``moved``: the
         ``rotation`` (3x3) and ``translation_mm`` applied after them (WORLD)."""
-        return {"type": "mesh", "file": self.file, "sha256": self.sha256, "pose": self.pose}
+        out: dict[str, Any] = {
+            "type": "mesh", "file": self.file, "sha256": self.sha256, "pose": self.pose
+        }  # fmt: skip
+        if self.flaws:
+            out["flaws"] = [f.to_dict() for f in self.flaws]
+        if self.sound_speed_m_s != 5920.0:
+            out["sound_speed_m_s"] = self.sound_speed_m_s
+        return out
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> MeshWorkpiece:
         """The part of :meth:`to_dict`: the file read again and placed, its SHA-256 checked
         (:class:`ModelError` when it changed), moved as recorded. ValueError names a bad
         key."""
-        extra = set(data) - {"type", "file", "sha256", "pose"}
+        extra = set(data) - {"type", "file", "sha256", "pose", "flaws", "sound_speed_m_s"}
         if data.get("type") != "mesh" or extra or not isinstance(data.get("file"), str):
             raise ValueError(
                 f"mesh workpiece {sorted(data)}: allowed keys type='mesh', file (a path), "
-                "sha256, pose {at_mm, yaw_deg, moved {rotation, translation_mm}}"
+                "sha256, pose {at_mm, yaw_deg, moved {rotation, translation_mm}}, flaws, "
+                "sound_speed_m_s"
             )
         pose = data.get("pose") or {}
         part = cls.load(data["file"], pose.get("at_mm", (0.0, 0.0, 0.0)), pose.get("yaw_deg", 0.0))
         if data.get("sha256") not in (None, part.sha256):
             raise ModelError(f"{data['file']}: the model changed (SHA-256 {part.sha256}, "
                              f"recorded {data['sha256']})")  # fmt: skip
+        flaws = data.get("flaws", [])
+        if not isinstance(flaws, list):
+            raise ValueError(f"mesh workpiece flaws is {flaws!r}; allowed: a JSON list")
+        speed = data.get("sound_speed_m_s", 5920.0)
+        if isinstance(speed, bool) or not isinstance(speed, int | float):
+            raise ValueError(f"sound_speed_m_s is {speed!r}; allowed: 100..20000")
+        part = part.with_flaws([mesh_flaw_from_dict(f) for f in flaws], float(speed))
         moved = pose.get("moved")
         if moved is None:
             return part
@@ -172,7 +219,95 @@ class MeshWorkpiece:
         r0, t0 = np.asarray(before["rotation"]), np.asarray(before["translation_mm"])
         moved = {"rotation": (r @ r0).tolist(), "translation_mm": (r @ t0 + t).tolist()}
         pose = {**self.pose, "moved": moved}
-        return MeshWorkpiece(mesh, file=self.file, sha256=self.sha256, pose=pose)
+        return MeshWorkpiece(
+            mesh, file=self.file, sha256=self.sha256, pose=pose, flaws=self.flaws,
+            discs=[d.moved(r, t) for d in self.discs], sound_speed_m_s=self.sound_speed_m_s,
+        )  # fmt: skip
+
+    def world_from_model(self) -> np.ndarray:
+        """4x4 (mm): the model file's frame to WORLD, ``pose``'s placement then ``moved``."""
+        placed = _homogeneous(yaw_rotation(self.pose["yaw_deg"]), self.pose["at_mm"])
+        moved = self.pose.get("moved")
+        if moved is None:
+            return placed
+        return _homogeneous(np.asarray(moved["rotation"]), moved["translation_mm"]) @ placed
+
+    def with_flaws(
+        self, flaws: Sequence[MeshFlatBottomHole], sound_speed_m_s: float | None = None
+    ) -> MeshWorkpiece:
+        """This part with ``flaws`` (the model's frame) planted, each checked: its point
+        within :data:`~valter.flaws.ON_SURFACE_MM` of the surface (not in a hole, not
+        outside the part), its depth less than the part's thickness there, its disc wholly
+        under the surface (not over a hole or an edge). ValueError names the flaw."""
+        speed = self.sound_speed_m_s if sound_speed_m_s is None else sound_speed_m_s
+        to_world = self.world_from_model()
+        discs = [self._disc(f, to_world) for f in flaws]
+        return MeshWorkpiece(
+            self.mesh, file=self.file, sha256=self.sha256, pose=self.pose, flaws=flaws,
+            discs=discs, sound_speed_m_s=speed,
+        )  # fmt: skip
+
+    def _disc(self, flaw: MeshFlatBottomHole, to_world: np.ndarray) -> PlacedDisc:
+        point = to_world[:3, :3] @ np.asarray(flaw.point_mm) + to_world[:3, 3]
+        nearest, gap, triangle = trimesh.proximity.closest_point(self.mesh, point[None])
+        if gap[0] > ON_SURFACE_MM:
+            raise ValueError(
+                f"flaw point_mm {list(flaw.point_mm)} is {gap[0]:.1f} mm from the part's "
+                f"surface; allowed: within {ON_SURFACE_MM:g} mm of it (not in a hole, not "
+                "outside the part)"
+            )
+        top, normal = nearest[0], np.array(self.mesh.face_normals[int(triangle[0])])
+        thickness = self.exit_distance(top, -normal)
+        if not flaw.depth_mm < thickness:
+            raise ValueError(
+                f"flaw depth_mm {flaw.depth_mm:g} at point_mm {list(flaw.point_mm)}: allowed "
+                f"0 < depth < {thickness:.2f} mm, the part's thickness there"
+            )
+        radius = 0.5 * flaw.diameter_mm
+        e1 = np.cross(normal, (1.0, 0.0, 0.0) if abs(normal[0]) < 0.9 else (0.0, 1.0, 0.0))
+        e1 /= np.linalg.norm(e1)
+        e2 = np.cross(normal, e1)
+        angles = np.linspace(0.0, 2 * math.pi, 12, endpoint=False)
+        rim = top + radius * (np.cos(angles)[:, None] * e1 + np.sin(angles)[:, None] * e2)
+        lift = 5.0
+        distance, _, faces = self.intersect_many(rim + lift * normal, np.tile(-normal, (12, 1)))
+        facing = self.mesh.face_normals[np.maximum(faces, 0)] @ normal
+        bad = (faces < 0) | (np.abs(distance - lift) > ON_SURFACE_MM) | (facing < 0.9)
+        if bad.any():
+            raise ValueError(
+                f"flaw at point_mm {list(flaw.point_mm)}: its {flaw.diameter_mm:g} mm disc "
+                "runs off the surface (over a hole or an edge); allowed: a disc wholly under "
+                "the surface"
+            )
+        return PlacedDisc(top - flaw.depth_mm * normal, normal, radius)
+
+    def exit_distance(self, point_mm: np.ndarray, direction: np.ndarray) -> float:
+        """Path length (mm) from ``point_mm`` (on the surface, or inside) along the unit
+        ``direction`` to where the ray next leaves the solid: the back wall; 0 when it
+        meets no other face."""
+        start = np.asarray(point_mm, dtype=float) + 1e-3 * np.asarray(direction, dtype=float)
+        distance, _, _ = self.intersect_many(start[None], np.asarray(direction)[None])
+        return 0.0 if np.isnan(distance[0]) else float(distance[0]) + 1e-3
+
+    def flaw_cover(
+        self, points_mm: np.ndarray, hit_mm: np.ndarray, beam: np.ndarray
+    ) -> list[tuple[np.ndarray, float]]:
+        """Per planted flaw: which rays ``points_mm + s * beam`` (N x 3 points across the
+        beam's spot, WORLD unit ``beam``) meet its disc, and the path (mm) along the beam
+        from the beam's entry ``hit_mm`` to the disc's plane (its echo's delay after the
+        front echo is twice that over the sound speed)."""
+        out = []
+        for disc in self.discs:
+            facing = -float(beam @ disc.normal)
+            if facing < 1e-6:
+                out.append((np.zeros(len(points_mm), dtype=bool), 0.0))
+                continue
+            s = ((points_mm - disc.centre_mm) @ disc.normal) / facing
+            meet = points_mm + s[:, None] * beam
+            inside = np.linalg.norm(meet - disc.centre_mm, axis=1) <= disc.radius_mm
+            path = float((hit_mm - disc.centre_mm) @ disc.normal) / facing
+            out.append((inside & (s > 0), path))
+        return out
 
     def displaced(
         self,

@@ -14,10 +14,17 @@ of an upper surface and a lower one joined along their boundaries
   40 mm, wall 6 mm, the bend centred on the origin in the XY plane.
 - ``blade``: an 80 mm chord, 200 mm span cambered plate (6 mm camber, 1-6 mm thick)
   twisted by 40 degrees along its span (Y), 40 mm above the table.
+
+The panel has planted flaws (:data:`PANEL_FLAWS`, :class:`valter.flaws.MeshFlatBottomHole`
+in its own frame), written beside it as ``panel.flaws.json`` (``{"flaws": [...]}``):
+10 mm flat-bottom holes 1.5-2.5 mm deep, clear of the hole and the edges, each under a
+pass of both a 24 mm and a 60 mm raster of the panel placed as in docs/planning.md (the
+passes run along y at x = -108 + 24 k, or -90 + 60 k).
 """
 
 from __future__ import annotations
 
+import json
 import math
 from collections.abc import Callable
 from pathlib import Path
@@ -30,6 +37,23 @@ PANEL_HOLE_RADIUS_MM = 20.0
 PANEL_SIZE_MM = (240.0, 160.0)
 PANEL_BEND_RADIUS_MM = 300.0
 PANEL_THICKNESS_MM = 4.0
+
+
+def _panel_top_z(x: float) -> float:
+    """Height (mm) of the panel's upper surface at ``x`` (its frame)."""
+    r, half = PANEL_BEND_RADIUS_MM, PANEL_SIZE_MM[0] / 2
+    return math.sqrt(r**2 - x**2) - r + PANEL_THICKNESS_MM + r - math.sqrt(r**2 - half**2)
+
+
+#: The panel's planted flaws (its frame, mm): the JSON form of valter.flaws.
+PANEL_FLAWS: list[dict] = [
+    {"type": "flat_bottom_hole", "point_mm": [x, y, round(_panel_top_z(x), 4)],
+     "diameter_mm": 10.0, "depth_mm": depth}
+    for x, y, depth in ((-33.0, -40.0, 2.0), (33.0, -50.0, 1.5), (87.0, 30.0, 2.5))
+]  # fmt: skip
+
+FLAWS: dict[str, list[dict]] = {"panel": PANEL_FLAWS}
+"""Each part's planted flaws, written as ``<name>.flaws.json``."""
 
 
 def grid_solid(top: np.ndarray, bottom: np.ndarray, periodic_i: bool) -> trimesh.Trimesh:
@@ -131,8 +155,14 @@ def blade(chord_n: int = 33, span_n: int = 81) -> trimesh.Trimesh:
 PARTS: dict[str, Callable[[], trimesh.Trimesh]] = {"panel": panel, "elbow": elbow, "blade": blade}
 
 
+def flaws_file(model: Path) -> Path:
+    """The planted flaws' file of a model: ``<stem>.flaws.json`` beside it."""
+    return model.with_name(f"{model.stem}.flaws.json")
+
+
 def write_parts(directory: Path, suffix: str = "stl") -> list[Path]:
-    """Write every part as ``<name>.<suffix>`` (stl, obj or ply) into ``directory``."""
+    """Write every part as ``<name>.<suffix>`` (stl, obj or ply) into ``directory``, and
+    its planted flaws (:data:`FLAWS`) as ``<name>.flaws.json``."""
     if suffix not in ("stl", "obj", "ply"):
         raise ValueError(f"format {suffix!r}; allowed: stl, obj, ply")
     directory.mkdir(parents=True, exist_ok=True)
@@ -141,4 +171,8 @@ def write_parts(directory: Path, suffix: str = "stl") -> list[Path]:
         target = directory / f"{name}.{suffix}"
         make().export(target)
         written.append(target)
+        if name in FLAWS:
+            flaws = flaws_file(target)
+            flaws.write_text(json.dumps({"flaws": FLAWS[name]}, indent=1) + "\n")
+            written.append(flaws)
     return written

@@ -24,11 +24,15 @@ from __future__ import annotations
 import base64
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from valter.bus.payloads import ASCAN_MAX_SAMPLES, AScan
 from valter.workpiece import Cylinder
+
+if TYPE_CHECKING:
+    from valter.planning.mesh_workpiece import MeshWorkpiece
 
 INTERIOR_RATIO = 0.3
 PRE_GATE_US = 1.0
@@ -74,24 +78,24 @@ class AScanSynthesizer:
 
     def echoes(
         self,
-        part: Cylinder,
+        part: Cylinder | MeshWorkpiece,
         hit_mm: np.ndarray,
         beam: np.ndarray,
         across: tuple[np.ndarray, np.ndarray],
     ) -> list[tuple[float, float]]:
         """(delay after the front echo in us, relative amplitude) of the flaw and
         back-wall echoes for the beam ``beam`` (WORLD unit vector) entering ``part`` at
-        ``hit_mm``; ``across`` are two WORLD unit vectors spanning the spot."""
+        ``hit_mm``; ``across`` are two WORLD unit vectors spanning the spot. A flaw's
+        share is that of the spot's rays meeting it (``part.flaw_cover``): a rod's flaw in
+        its surface coordinates, a mesh part's disc by the ray's real path to it."""
         c_mm_us = part.sound_speed_m_s / 1000.0
         points = hit_mm + self._offsets[:, :1] * across[0] + self._offsets[:, 1:] * across[1]
-        height, angle = part.surface_coords(points)
         shadow = np.zeros(len(points), dtype=bool)
         out = []
-        for flaw in part.flaws:
-            mask = flaw.covers(height, angle, part.radius_mm)
+        for mask, depth_mm in part.flaw_cover(points, hit_mm, beam):
             share = float(self._weights[mask].sum())
             if share > 1e-4:
-                out.append((2.0 * flaw.depth_mm / c_mm_us, INTERIOR_RATIO * share))
+                out.append((2.0 * depth_mm / c_mm_us, INTERIOR_RATIO * share))
             shadow |= mask
         wall = part.exit_distance(hit_mm, beam)
         share = 1.0 - float(self._weights[shadow].sum())

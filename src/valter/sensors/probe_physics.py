@@ -19,7 +19,7 @@ import numpy as np
 from valter.sensors.ascan import AScanSynthesizer
 from valter.sensors.plugin import Reading
 from valter.sensors.probe_model import TRIPOD_ANGLES_DEG, ProbeModel
-from valter.workpiece import Cylinder, Hit, Workpiece
+from valter.workpiece import Hit, Workpiece
 
 
 class UltrasoundSimulator:
@@ -71,7 +71,7 @@ class UltrasoundSimulator:
         ascan = None
         if self._ascan is not None:
             echoes = []
-            if isinstance(self.workpiece, Cylinder):
+            if hasattr(self.workpiece, "flaw_cover"):  # a rod or a mesh part: a solid
                 across = (rotation @ self._u, rotation @ self._v)
                 echoes = self._ascan.echoes(self.workpiece, hit.point_mm, beam, across)
             ascan = self._ascan.waveform(tof_us, amplitude, echoes)
