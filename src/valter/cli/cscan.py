@@ -18,10 +18,19 @@ A flaw is a connected set of cells whose gated amplitude is above ``--threshold`
 position (centre, mm and deg), size (extent along the ring, mm; along the axis, mm, 0 when
 one ring saw it) and depth (mm, the median of its cells).
 
+A mesh part's recording (a raster, ``valter plan mesh``; the recorded nominal part, as
+``valter register`` placed it, is the part's frame) maps over the raster's own coordinates
+instead: pass line index x distance along the line (mm), each flaw also mapped back to a
+point of the part in its model file's frame (:mod:`valter.cli.cscan_raster`). Its gate
+defaults suit a thin wall (0.3 and 0.3 us; the rod's 0.6 and 1.0). With ``--planted
+FILE`` (a ``<part>.flaws.json`` of ``valter plan parts``; evaluation only) the flaws found
+are compared with those planted: found, missed, false.
+
 Writes into ``--out`` (default: next to the recording): ``cscan_amplitude.png`` and
 ``cscan_depth.png`` (with colour bars), ``cscan.npz`` (``height_mm`` rows, ``angle_deg``
-columns, ``amplitude``, ``depth_mm``, ``backwall``: NaN where nothing was measured) and
-``flaws.json``; prints the flaws found as JSON.
+columns, or for a raster ``line_w_mm`` rows and ``along_mm`` columns; ``amplitude``,
+``depth_mm``, ``backwall``: NaN where nothing was measured) and ``flaws.json``; prints
+the flaws found as JSON.
 
 Exit codes: 0 the C-scan was written, 1 the recording has no A-scans or cannot be read,
 2 bad usage.
@@ -53,23 +62,29 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--workpiece",
         metavar="JSON|@FILE",
-        help="nominal cylinder (default: the gateway's workpiece in the recording)",
+        help="nominal part (default: the gateway's workpiece in the recording)",
     )
     p.add_argument(
         "--threshold", type=float, default=0.08, help="gated amplitude of a flaw (default 0.08)"
     )
     p.add_argument(
-        "--gate-front", type=float, default=0.6, metavar="US", help="gate start (default 0.6)"
-    )
+        "--gate-front", type=float, metavar="US",
+        help="gate start after the front echo, us (default 0.6 rod, 0.3 mesh)",
+    )  # fmt: skip
     p.add_argument(
-        "--gate-back", type=float, default=1.0, metavar="US", help="gate end (default 1.0)"
-    )
+        "--gate-back", type=float, metavar="US",
+        help="gate end before the back wall, us (default 1.0 rod, 0.3 mesh)",
+    )  # fmt: skip
+    p.add_argument(
+        "--planted", type=Path, metavar="FILE",
+        help="mesh part: compare with these planted flaws (evaluation only)",
+    )  # fmt: skip
     p.set_defaults(func=run)
 
 
 def surface_samples(recording: Path, nominal_text: str | None):
     """The scan's samples that carry an A-scan: their surface points (N x 3, WORLD mm),
-    beams (N x 3), A-scans and front-echo times (us), and the nominal cylinder."""
+    beams (N x 3), A-scans and front-echo times (us), and the nominal part."""
     import pinocchio as pin
 
     from valter.kinematics import load_puma560_model, tool_from_pose
@@ -129,13 +144,77 @@ def gated(scans, fronts, backs, gate_front: float, gate_back: float):
 
 def cscan(args: argparse.Namespace) -> dict[str, Any]:
     """Build the maps and find the flaws; returns what is written."""
-    from scipy import ndimage
-
-    from valter.estimation import CylinderModel, fit_cylinder
+    from valter.workpiece import Cylinder
 
     points, beams, scans, fronts, nominal = surface_samples(args.recording, args.workpiece)
     if len(points) < 10:
         raise ValueError(f"{args.recording}: {len(points)} samples with an A-scan; need >= 10")
+    rod = isinstance(nominal, Cylinder)
+    if args.gate_front is None:
+        args.gate_front = 0.6 if rod else 0.3
+    if args.gate_back is None:
+        args.gate_back = 1.0 if rod else 0.3
+    if rod:
+        return _rod(args, points, beams, scans, fronts, nominal)
+    return _raster(args, points, beams, scans, fronts, nominal)
+
+
+def _raster(args, points, beams, scans, fronts, nominal) -> dict[str, Any]:
+    """A mesh part's C-scan over its raster (:mod:`valter.cli.cscan_raster`)."""
+    from valter.cli import cscan_raster as cr
+
+    c_mm_us = nominal.sound_speed_m_s / 1000.0
+    backs = fronts + 2.0 * cr.back_wall_paths(nominal, points, beams) / c_mm_us
+    peak, delay, wall = gated(scans, fronts, backs, args.gate_front, args.gate_back)
+    model_points, model_beams = cr.model_frame(nominal, points, beams)
+    grid = cr.raster_map(model_points, model_beams, peak, delay, wall, c_mm_us)
+    flaws = cr.find_flaws(grid, args.threshold)
+    out = args.out or args.recording.parent
+    out.mkdir(parents=True, exist_ok=True)
+    np.savez_compressed(out / "cscan.npz", line_w_mm=grid["line_w_mm"],
+                        along_mm=grid["along_mm"], amplitude=grid["amplitude"],
+                        depth_mm=grid["depth_mm"], backwall=grid["backwall"])  # fmt: skip
+    v, u, w = grid["axes"]
+    result: dict[str, Any] = {
+        "samples": len(points),
+        "lines": len(grid["line_w_mm"]),
+        "axes_model_frame": {
+            "view": v.round(4).tolist(),
+            "pass": u.round(4).tolist(),
+            "index": w.round(4).tolist(),
+        },
+        "flaws": flaws,
+    }
+    if args.planted is not None:
+        result["comparison"] = cr.compare(_planted(args.planted), flaws)
+    (out / "flaws.json").write_text(json.dumps(result, indent=2) + "\n")
+    edges = np.append(grid["along_mm"], grid["along_mm"][-1] + cr.ALONG_STEP_MM)
+    marks = [(f["along_mm"], float(np.mean(f["lines"]))) for f in flaws]
+    rows = np.arange(len(grid["line_w_mm"]), dtype=float)
+    labels = ("distance along the pass line (mm)", "pass line index")
+    _plot(out, edges, rows, grid["amplitude"], grid["depth_mm"], marks, labels)
+    return result
+
+
+def _planted(file: Path) -> list[dict[str, Any]]:
+    """The planted flaws of a ``<part>.flaws.json`` (checked as a workpiece's are)."""
+    from valter.flaws import mesh_flaw_from_dict
+
+    try:
+        data = json.loads(file.read_text())
+    except (OSError, ValueError) as exc:
+        raise ValueError(f"--planted {file}: cannot read its JSON ({exc})") from None
+    if not isinstance(data, dict) or not isinstance(data.get("flaws"), list):
+        raise ValueError(f'--planted {file}: allowed: {{"flaws": [...]}}')
+    return [mesh_flaw_from_dict(f).to_dict() for f in data["flaws"]]
+
+
+def _rod(args, points, beams, scans, fronts, nominal) -> dict[str, Any]:
+    """The rod's C-scan over its unrolled surface."""
+    from scipy import ndimage
+
+    from valter.estimation import CylinderModel, fit_cylinder
+
     fit = fit_cylinder(CylinderModel(nominal), points, 0.2)
     part = fit.cylinder
     c_mm_us = part.sound_speed_m_s / 1000.0
@@ -171,7 +250,10 @@ def cscan(args: argparse.Namespace) -> dict[str, Any]:
         "flaws": flaws,
     }
     (out / "flaws.json").write_text(json.dumps(result, indent=2) + "\n")
-    _plot(out, rings, columns, amp, depth, flaws)
+    edges = np.append(columns, columns[-1] + ANGLE_STEP_DEG)
+    marks = [(f["angle_deg"], f["height_mm"]) for f in flaws]
+    labels = ("angle about the axis (deg)", "height along the axis (mm)")
+    _plot(out, edges, rings, amp, depth, marks, labels)
     return result
 
 
@@ -207,7 +289,9 @@ def _rings(height: np.ndarray, gap_mm: float = 1.0) -> np.ndarray:
     return np.array([g.mean() for g in groups if len(g) >= 10])
 
 
-def _plot(out: Path, rings, columns, amp, depth, flaws) -> None:
+def _plot(out: Path, edges, rows, amp, depth, marks, labels: tuple[str, str]) -> None:
+    """The amplitude and depth maps: ``edges`` the columns' bounds, ``rows`` the rows'
+    centres, ``marks`` the flaws found (x, y), ``labels`` the axes'."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -218,16 +302,15 @@ def _plot(out: Path, rings, columns, amp, depth, flaws) -> None:
         ("cscan_depth.png", np.where(amp > 0, depth, np.nan), "depth of the gated peak (mm)",
          "plasma"),
     ):  # fmt: skip
-        fig, ax = plt.subplots(figsize=(10, 2 + 0.4 * len(rings)))
-        edges = np.append(columns, columns[-1] + ANGLE_STEP_DEG)
-        half = np.diff(rings).min() / 2 if len(rings) > 1 else 5.0
-        y = np.concatenate([rings - half, [rings[-1] + half]]) if len(rings) else [0, 1]
+        fig, ax = plt.subplots(figsize=(10, 2 + 0.4 * len(rows)))
+        half = np.diff(rows).min() / 2 if len(rows) > 1 else 5.0
+        y = np.concatenate([rows - half, [rows[-1] + half]]) if len(rows) else [0, 1]
         mesh = ax.pcolormesh(edges, y, np.ma.masked_invalid(data), cmap=cmap, shading="flat")
         fig.colorbar(mesh, ax=ax, label=label)
-        for f in flaws:
-            ax.plot(f["angle_deg"], f["height_mm"], "r+", markersize=12)
-        ax.set_xlabel("angle about the axis (deg)")
-        ax.set_ylabel("height along the axis (mm)")
+        for x, y_mark in marks:
+            ax.plot(x, y_mark, "r+", markersize=12)
+        ax.set_xlabel(labels[0])
+        ax.set_ylabel(labels[1])
         ax.set_title(f"C-scan: {label}; + flaws found")
         fig.tight_layout()
         fig.savefig(out / name, dpi=120)

@@ -15,6 +15,13 @@ inspected region come from the emulator's truth (:mod:`valter.planning.evaluate`
 evaluation only). Prints the table and writes ``DIR/e2e.json`` (the three runs' figures,
 the registration's report under ``fit``).
 
+A mesh part with planted flaws (``<model>.flaws.json`` beside the model, as ``valter plan
+parts`` writes the panel's; :mod:`valter.flaws`) has them in the real part only (the
+gateway's nominal part has none); the corrected run's C-scan over the raster (``valter
+cscan``, ``DIR/cscan/``) is compared with them (evaluation only): ``e2e.json`` holds
+``flaws_planted``, ``flaws_found`` and ``cscan`` (counts found / missed / false and each
+planted flaw's match), the table a line with the counts.
+
 Exit codes: 0 ran (figures in e2e.json), 1 a process failed or a model or plan that cannot
 be used, 2 bad usage.
 """
@@ -77,7 +84,9 @@ def _run(args: argparse.Namespace) -> int:
     (out / "register").mkdir(parents=True, exist_ok=True)
     rod = str(args.model) == "cylinder"
     part, plan, region = _rod_scan(args) if rod else _mesh_scan(args)
-    true = part.displaced(args.true_offset, args.true_tilt)
+    planted = None if rod else _planted_flaws(args.model)
+    flawed = part if planted is None else part.with_flaws(planted)
+    true = flawed.displaced(args.true_offset, args.true_tilt)
     reg = argparse.Namespace(**vars(args), part=str(args.model))
     probe_path, probed_region = register.probing_path(part, reg)
     probed = register.lockstep_run(
@@ -107,7 +116,14 @@ def _run(args: argparse.Namespace) -> int:
             raise CliError(f"the {label} run's beam never met the inspected region", 1)
     if rod:
         table["flaws_planted"] = [f.to_dict() for f in part.flaws]
-        table["flaws_found"] = inspect(out / "both.mcap", out / "cscan")
+        table["flaws_found"] = inspect(out / "both.mcap", out / "cscan")["flaws"]
+    elif planted:
+        from valter.planning.parts import flaws_file
+
+        result = inspect(out / "both.mcap", out / "cscan", flaws_file(args.model))
+        table["flaws_planted"] = [f.to_dict() for f in planted]
+        table["flaws_found"] = result["flaws"]
+        table["cscan"] = result["comparison"]
     try:
         (out / "e2e.json").write_text(json.dumps(table, indent=1) + "\n")
     except OSError as exc:
@@ -131,6 +147,21 @@ def _mesh_scan(args: argparse.Namespace):
     )  # fmt: skip
     plan = raster_path(part, Selection(args.cone_axis, args.cone), settings, name="SCAN")
     return part, plan.path, plan.selected
+
+
+def _planted_flaws(model: Path) -> list | None:
+    """The planted flaws of ``<model>.flaws.json``, or None without that file."""
+    from valter.flaws import mesh_flaw_from_dict
+    from valter.planning.parts import flaws_file
+
+    file = flaws_file(model)
+    if not file.is_file():
+        return None
+    try:
+        data = json.loads(file.read_text())
+        return [mesh_flaw_from_dict(f) for f in data["flaws"]]
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        raise ValueError(f'{file}: not a flaws file ({exc}); allowed: {{"flaws": [...]}}') from None
 
 
 def _rod_scan(args: argparse.Namespace):
@@ -166,18 +197,19 @@ def rod_figures(recording: Path, truth: Path, true, path) -> dict:
             "true_incidence_median_deg": None}  # fmt: skip
 
 
-def inspect(recording: Path, out: Path) -> list:
-    """``valter cscan RECORDING --out OUT``: the flaws it found."""
+def inspect(recording: Path, out: Path, planted: Path | None = None) -> dict:
+    """``valter cscan RECORDING --out OUT [--planted FILE]``: its flaws.json."""
     import subprocess
     import sys
 
+    extra = [] if planted is None else ["--planted", str(planted)]
     result = subprocess.run(
-        [sys.executable, "-m", "valter.cli", "cscan", str(recording), "--out", str(out)],
+        [sys.executable, "-m", "valter.cli", "cscan", str(recording), "--out", str(out), *extra],
         capture_output=True, text=True, check=False,
     )  # fmt: skip
     if result.returncode != 0:
         raise CliError(f"valter cscan failed: {result.stderr[-2000:]}", 1)
-    return json.loads(result.stdout)
+    return json.loads((out / "flaws.json").read_text())
 
 
 def render(name: str, table: dict) -> str:
@@ -192,4 +224,8 @@ def render(name: str, table: dict) -> str:
             f"{f['true_standoff_max_mm']:<8.3f}     {f['true_incidence_rms_deg']:>6.3f} / "
             f"{f['true_incidence_median_deg'] or float('nan'):.3f}"
         )
+    if "cscan" in table:
+        c = table["cscan"]
+        rows.append(f"C-scan of 'both': {c['found']} of {c['planted']} planted flaws found, "
+                    f"{c['missed']} missed, {c['false']} false")  # fmt: skip
     return "\n".join(rows)
