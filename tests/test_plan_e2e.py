@@ -1,7 +1,8 @@
 """``valter plan e2e`` end to end, written from docs/planning.md ("End to end with the
 real gateway"): a shipped part 5 mm and 3 degrees off its model, scanned in lockstep with
 the emulator, the simulated probe and the real gateway; registration brings the true
-standoff and incidence within the aims, ALTER on top keeps them there."""
+standoff and incidence within the aims, ALTER on top keeps them there; the C-scan of the
+corrected run finds the planted flaws (docs/sensing.md 1.4 and 4)."""
 
 from __future__ import annotations
 
@@ -29,6 +30,21 @@ def test_the_panel_with_neither_registration_only_and_both(tmp_path) -> None:
     for run in (registration, both):  # the aims: 0.1 mm and 0.5 degree RMS
         assert run["true_standoff_rms_mm"] <= 0.1 and run["true_incidence_rms_deg"] <= 0.5
     assert len(table["fit"]["unobservable"]) == 2
+    # the panel's planted flaws (panel.flaws.json, docs/sensing.md 1.4), in the real part
+    # only: the corrected run's C-scan over the raster finds each, on the real part, over
+    # the planted disc (a single pass crosses it: the indication lies on that pass, within
+    # the disc's radius of its centre), at its depth (within 0.5 mm), and nothing else
+    planted = json.loads((tmp_path / "parts" / "panel.flaws.json").read_text())["flaws"]
+    scan = table["cscan"]
+    assert (scan["planted"], scan["found"], scan["false"]) == (len(planted), len(planted), 0)
+    assert table["flaws_planted"] == planted and len(table["flaws_found"]) == len(planted)
+    for row in scan["flaws"]:
+        got, want = row["found"], row["planted"]
+        gap = np.linalg.norm(np.subtract(got["point_mm"], want["point_mm"]))
+        assert gap <= want["diameter_mm"] / 2, row
+        assert abs(got["depth_mm"] - want["depth_mm"]) <= 0.5, row
+    assert f"{len(planted)} of {len(planted)} planted flaws found" in result.stdout
+    assert (out / "cscan" / "cscan_amplitude.png").stat().st_size > 0
 
 
 def test_bad_input_is_refused(tmp_path) -> None:

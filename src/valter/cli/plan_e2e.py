@@ -19,8 +19,12 @@ A mesh part with planted flaws (``<model>.flaws.json`` beside the model, as ``va
 parts`` writes the panel's; :mod:`valter.flaws`) has them in the real part only (the
 gateway's nominal part has none); the corrected run's C-scan over the raster (``valter
 cscan``, ``DIR/cscan/``) is compared with them (evaluation only): ``e2e.json`` holds
-``flaws_planted``, ``flaws_found`` and ``cscan`` (counts found / missed / false and each
-planted flaw's match), the table a line with the counts.
+``flaws_planted``, ``flaws_found`` (in the registered part's model frame, as the C-scan
+maps them), ``cscan`` (the found flaws moved onto the real part through the emulator's
+truth and matched: counts found / missed / false and each planted flaw's match) and
+``cscan_registered_frame`` (matched where the C-scan put them: off by what the
+registration could not observe, e.g. the panel's shift along its straight axis), the
+table a line with the counts.
 
 Exit codes: 0 ran (figures in e2e.json), 1 a process failed or a model or plan that cannot
 be used, 2 bad usage.
@@ -118,12 +122,15 @@ def _run(args: argparse.Namespace) -> int:
         table["flaws_planted"] = [f.to_dict() for f in part.flaws]
         table["flaws_found"] = inspect(out / "both.mcap", out / "cscan")["flaws"]
     elif planted:
+        from valter.cli.cscan_raster import compare
         from valter.planning.parts import flaws_file
 
         result = inspect(out / "both.mcap", out / "cscan", flaws_file(args.model))
         table["flaws_planted"] = [f.to_dict() for f in planted]
         table["flaws_found"] = result["flaws"]
-        table["cscan"] = result["comparison"]
+        on_true = on_true_part(result["flaws"], registered, true)
+        table["cscan"] = compare(table["flaws_planted"], on_true)
+        table["cscan_registered_frame"] = result["comparison"]
     try:
         (out / "e2e.json").write_text(json.dumps(table, indent=1) + "\n")
     except OSError as exc:
@@ -147,6 +154,19 @@ def _mesh_scan(args: argparse.Namespace):
     )  # fmt: skip
     plan = raster_path(part, Selection(args.cone_axis, args.cone), settings, name="SCAN")
     return part, plan.path, plan.selected
+
+
+def on_true_part(found: list[dict], registered, true) -> list[dict]:
+    """The C-scan's flaws (``point_mm`` in the registered part's model frame, the frame
+    the C-scan maps into) moved into the TRUE part's model frame through the emulator's
+    truth (evaluation only): where on the real part the indication lies, whatever the
+    registration left unobserved."""
+    import numpy as np
+
+    move = np.linalg.inv(true.world_from_model()) @ registered.world_from_model()
+    return [{**f, "point_mm": [round(float(v), 2) for v in
+                               move[:3, :3] @ np.asarray(f["point_mm"]) + move[:3, 3]]}
+            for f in found]  # fmt: skip
 
 
 def _planted_flaws(model: Path) -> list | None:
@@ -225,7 +245,8 @@ def render(name: str, table: dict) -> str:
             f"{f['true_incidence_median_deg'] or float('nan'):.3f}"
         )
     if "cscan" in table:
-        c = table["cscan"]
+        c, r = table["cscan"], table["cscan_registered_frame"]
         rows.append(f"C-scan of 'both': {c['found']} of {c['planted']} planted flaws found, "
-                    f"{c['missed']} missed, {c['false']} false")  # fmt: skip
+                    f"{c['missed']} missed, {c['false']} false (on the real part; at their "
+                    f"place in the registered part's frame: {r['found']})")  # fmt: skip
     return "\n".join(rows)
