@@ -19,8 +19,8 @@ def test_the_panel_with_neither_registration_only_and_both(tmp_path) -> None:
     out = tmp_path / "e2e"
     result = valter(
         "plan", "e2e", str(tmp_path / "parts" / "panel.stl"), "--at", "500,0,200", "--yaw",
-        "90", "--index", "60", "--out", str(out),
-    )  # fmt: skip
+        "90", "--index", "60", "--out", str(out), timeout=900,
+    )  # fmt: skip  # a guard against a hang, not a measurement: a loaded host is slow
     assert result.returncode == 0, result.stderr[-3000:]
     table = json.loads((out / "e2e.json").read_text())
     assert "registration" in result.stdout and "both" in result.stdout

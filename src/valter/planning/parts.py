@@ -18,8 +18,8 @@ of an upper surface and a lower one joined along their boundaries
 The panel has planted flaws (:data:`PANEL_FLAWS`, :class:`valter.flaws.MeshFlatBottomHole`
 in its own frame), written beside it as ``panel.flaws.json`` (``{"flaws": [...]}``):
 10 mm flat-bottom holes 1.5-2.5 mm deep, clear of the hole and the edges, each under a
-pass of both a 24 mm and a 60 mm raster of the panel placed as in docs/planning.md (the
-passes run along y at x = -108 + 24 k, or -90 + 60 k).
+pass of the 60 mm raster of the panel placed as in docs/planning.md (the end-to-end
+test's).
 """
 
 from __future__ import annotations
