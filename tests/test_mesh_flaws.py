@@ -83,7 +83,7 @@ def test_a_flat_bottom_hole_under_the_panel_echoes_at_its_depth(parts) -> None:
     assert part.to_dict()["flaws"] == [flaw]
 
 
-def test_the_shipped_panel_flaws_load_and_lie_clear_of_the_hole(parts) -> None:
+def test_the_shipped_flaws_load_and_the_panels_lie_clear_of_its_hole(parts) -> None:
     planted = json.loads((parts / "panel.flaws.json").read_text())["flaws"]
     assert len(planted) >= 3
     part = panel_with(parts, *planted)
@@ -91,6 +91,9 @@ def test_the_shipped_panel_flaws_load_and_lie_clear_of_the_hole(parts) -> None:
     for disc, flaw in zip(part.discs, planted, strict=True):
         assert np.linalg.norm(np.array(flaw["point_mm"][:2]) - hole) > 20.0 + disc.radius_mm
         assert disc.normal[2] > 0.9
+    elbow = json.loads((parts / "elbow.flaws.json").read_text())["flaws"]
+    data = {"type": "mesh", "file": str(parts / "elbow.stl"), "flaws": elbow}
+    assert len(load_workpiece(json.dumps(data)).discs) == len(elbow) >= 1
 
 
 @pytest.mark.parametrize(

@@ -15,8 +15,9 @@ of an upper surface and a lower one joined along their boundaries
 - ``blade``: an 80 mm chord, 200 mm span cambered plate (6 mm camber, 1-6 mm thick)
   twisted by 40 degrees along its span (Y), 40 mm above the table.
 
-The panel has planted flaws (:data:`PANEL_FLAWS`, :class:`valter.flaws.MeshFlatBottomHole`
-in its own frame), written beside it as ``panel.flaws.json`` (``{"flaws": [...]}``):
+The panel and the elbow have planted flaws (:data:`FLAWS`, :class:`valter.flaws.
+MeshFlatBottomHole` in their own frame), written beside them as ``<name>.flaws.json``
+(``{"flaws": [...]}``); the panel's (:data:`PANEL_FLAWS`):
 10 mm flat-bottom holes 1.5-2.5 mm deep, clear of the hole and the edges, each under a
 pass of the 60 mm raster of the panel placed as in docs/planning.md (the end-to-end
 test's).
@@ -52,7 +53,14 @@ PANEL_FLAWS: list[dict] = [
     for x, y, depth in ((-33.0, -40.0, 2.0), (33.0, -50.0, 1.5), (87.0, 30.0, 2.5))
 ]  # fmt: skip
 
-FLAWS: dict[str, list[dict]] = {"panel": PANEL_FLAWS}
+#: The elbow's (its frame, mm): 8 mm holes 3 mm into its 6 mm wall on the crown, under a
+#: pass of the 24 mm raster of docs/planning.md's placement.
+ELBOW_FLAWS: list[dict] = [
+    {"type": "flat_bottom_hole", "point_mm": point, "diameter_mm": 8.0, "depth_mm": 3.0}
+    for point in ([150.9, 37.5, 79.7], [95.1, 131.6, 79.9])
+]
+
+FLAWS: dict[str, list[dict]] = {"panel": PANEL_FLAWS, "elbow": ELBOW_FLAWS}
 """Each part's planted flaws, written as ``<name>.flaws.json``."""
 
 
