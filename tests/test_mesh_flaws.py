@@ -91,9 +91,10 @@ def test_the_shipped_flaws_load_and_the_panels_lie_clear_of_its_hole(parts) -> N
     for disc, flaw in zip(part.discs, planted, strict=True):
         assert np.linalg.norm(np.array(flaw["point_mm"][:2]) - hole) > 20.0 + disc.radius_mm
         assert disc.normal[2] > 0.9
-    elbow = json.loads((parts / "elbow.flaws.json").read_text())["flaws"]
-    data = {"type": "mesh", "file": str(parts / "elbow.stl"), "flaws": elbow}
-    assert len(load_workpiece(json.dumps(data)).discs) == len(elbow) >= 1
+    for name in ("elbow", "blade"):
+        flaws = json.loads((parts / f"{name}.flaws.json").read_text())["flaws"]
+        data = {"type": "mesh", "file": str(parts / f"{name}.stl"), "flaws": flaws}
+        assert len(load_workpiece(json.dumps(data)).discs) == len(flaws) >= 1
 
 
 @pytest.mark.parametrize(

@@ -15,7 +15,7 @@ of an upper surface and a lower one joined along their boundaries
 - ``blade``: an 80 mm chord, 200 mm span cambered plate (6 mm camber, 1-6 mm thick)
   twisted by 40 degrees along its span (Y), 40 mm above the table.
 
-The panel and the elbow have planted flaws (:data:`FLAWS`, :class:`valter.flaws.
+Every part has planted flaws (:data:`FLAWS`, :class:`valter.flaws.
 MeshFlatBottomHole` in their own frame), written beside them as ``<name>.flaws.json``
 (``{"flaws": [...]}``); the panel's (:data:`PANEL_FLAWS`):
 10 mm flat-bottom holes 1.5-2.5 mm deep, clear of the hole and the edges, each under a
@@ -60,7 +60,14 @@ ELBOW_FLAWS: list[dict] = [
     for point in ([150.9, 37.5, 79.7], [95.1, 131.6, 79.9])
 ]
 
-FLAWS: dict[str, list[dict]] = {"panel": PANEL_FLAWS, "elbow": ELBOW_FLAWS}
+#: The blade's (its frame, mm): 6 mm holes 2 mm deep on its upper face, under a pass of
+#: the 24 mm raster of docs/planning.md's placement.
+BLADE_FLAWS: list[dict] = [
+    {"type": "flat_bottom_hole", "point_mm": point, "diameter_mm": 6.0, "depth_mm": 2.0}
+    for point in ([-18.3, 105.7, 41.0], [11.5, 149.33, 55.11])
+]
+
+FLAWS: dict[str, list[dict]] = {"panel": PANEL_FLAWS, "elbow": ELBOW_FLAWS, "blade": BLADE_FLAWS}
 """Each part's planted flaws, written as ``<name>.flaws.json``."""
 
 
