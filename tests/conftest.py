@@ -23,3 +23,28 @@ def demo_one_ring(tmp_path_factory) -> Path:
     (out.parent / "demo.stderr").write_text(result.stderr)
     (out.parent / "demo.rc").write_text(str(result.returncode))
     return out
+
+
+@pytest.fixture(scope="session")
+def panel_e2e(tmp_path_factory) -> tuple[Path, subprocess.CompletedProcess[str]]:
+    """``valter plan parts --out DIR/parts`` then ``valter plan e2e DIR/parts/panel.stl
+    --at 500,0,200 --yaw 90 --index 60 --out DIR/e2e`` (its registration is ``valter
+    register``'s with the same part, placement and default true offset 3,-4,0 mm and tilt
+    1.8,2.4 deg, written to ``DIR/e2e/register/``), run once for the tests that read it;
+    returns DIR and the e2e run's result. A timeout is a guard against a hang, not a
+    measurement: a loaded host is slow."""
+    root = tmp_path_factory.mktemp("panel")
+    made = _valter("plan", "parts", "--out", str(root / "parts"), timeout=120)
+    assert made.returncode == 0, made.stderr
+    result = _valter(
+        "plan", "e2e", str(root / "parts" / "panel.stl"), "--at", "500,0,200", "--yaw",
+        "90", "--index", "60", "--out", str(root / "e2e"), timeout=900,
+    )  # fmt: skip
+    return root, result
+
+
+def _valter(*args: str, timeout: float) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(
+        [sys.executable, "-m", "valter.cli", *args],
+        capture_output=True, text=True, timeout=timeout, check=False,
+    )  # fmt: skip

@@ -13,14 +13,9 @@ import numpy as np
 from tests.test_register_cli import valter
 
 
-def test_the_panel_with_neither_registration_only_and_both(tmp_path) -> None:
-    made = valter("plan", "parts", "--out", str(tmp_path / "parts"), timeout=120)
-    assert made.returncode == 0, made.stderr
-    out = tmp_path / "e2e"
-    result = valter(
-        "plan", "e2e", str(tmp_path / "parts" / "panel.stl"), "--at", "500,0,200", "--yaw",
-        "90", "--index", "60", "--out", str(out), timeout=900,
-    )  # fmt: skip  # a guard against a hang, not a measurement: a loaded host is slow
+def test_the_panel_with_neither_registration_only_and_both(panel_e2e) -> None:
+    root, result = panel_e2e  # tests/conftest.py: valter plan e2e DIR/parts/panel.stl ...
+    out, tmp_path = root / "e2e", root
     assert result.returncode == 0, result.stderr[-3000:]
     table = json.loads((out / "e2e.json").read_text())
     assert "registration" in result.stdout and "both" in result.stdout

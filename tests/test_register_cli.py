@@ -115,26 +115,23 @@ def test_bad_input_is_refused_with_a_clear_message(tmp_path, args, code, words) 
     assert words in result.stderr
 
 
-def test_a_mesh_part_is_registered_through_the_emulator(tmp_path) -> None:
+def test_a_mesh_part_is_registered_through_the_emulator(panel_e2e) -> None:
     """The shipped panel (a hole, bent about one axis) 5 mm and 3 degrees off: the
     registered part's surface lies on the real one to 0.1 mm; the slide along and about
-    the bend, which the probing cannot see, is named."""
+    the bend, which the probing cannot see, is named. The registration is the one
+    ``valter plan e2e`` runs first (tests/conftest.py), ``valter register``'s with the same
+    part, placement, true offset (3,-4,0 mm) and tilt (1.8,2.4 deg): it writes the same
+    files, and one probing run serves both tests."""
     import trimesh
 
     from valter.planning.mesh_workpiece import MeshWorkpiece
     from valter.sensors.ultrasound import load_workpiece
     from valter.workpiece import tilt_rotation
 
-    made = valter("plan", "parts", "--out", str(tmp_path / "parts"), timeout=120)
-    assert made.returncode == 0, made.stderr
-    model = tmp_path / "parts" / "panel.stl"
-    out = tmp_path / "panel"
-    result = valter(
-        "register", str(model), "--at", "500,0,200", "--yaw", "90", "--true-offset", "3,-4,0",
-        "--true-tilt", "1.8,2.4", "--out", str(out), timeout=600,
-    )  # fmt: skip
+    root, result = panel_e2e
     assert result.returncode == 0, result.stderr[-3000:]
-    report = json.loads(result.stdout)
+    model, out = root / "parts" / "panel.stl", root / "e2e" / "register"
+    report = json.loads((out / "registration.json").read_text())
     assert len(report["unobservable"]) == 2 and report["residual_rms_mm"] < 0.1
     nominal = MeshWorkpiece.load(model, (500.0, 0.0, 200.0), 90.0)
     true_r = tilt_rotation((1.8, 2.4))

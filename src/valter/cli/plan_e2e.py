@@ -6,7 +6,8 @@ planted flaws (``--rings`` rings of 36 via-points, the gateway's cylinder estima
 corrected run's C-scan (``valter cscan``) is written to ``DIR/cscan/`` and its flaws found
 listed beside the planted ones. The scan is planned on the nominal part; the real part
 is the nominal one moved by ``--true-offset``/``--true-tilt``. ``valter register``'s
-probing run measures it (``DIR/register/``); then the planned program runs three times
+probing run measures it (``DIR/register/``, with the ``registration.json`` and
+``workpiece.json`` that ``valter register`` writes); then the planned program runs three times
 with the emulator, the simulated probe and the real gateway (the demo's processes): as
 planned with the gateway answering zero (neither), moved onto the registered part
 answering zero (registration only), and moved with the gateway's ALTER corrections
@@ -98,6 +99,7 @@ def _run(args: argparse.Namespace) -> int:
     )
     points, _ = recorded_points(probed)
     fit, report, registered = register.fit_part(part, probed_region, points, reg)
+    register.write_registration(out / "register", report, probed, registered)
     moved = fit.move(plan) if rod else move_path(plan, fit)
     table: dict = {"fit": report}
     for label, path, nominal, correct in (

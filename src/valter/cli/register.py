@@ -203,6 +203,16 @@ def fit_part(part, region, points, args: argparse.Namespace) -> tuple[Any, dict,
     return fit, report, part.transformed(fit.rotation, fit.translation_mm)
 
 
+def write_registration(out: Path, report: dict, recording: Path, registered) -> dict:
+    """Write ``out/registration.json`` (the fit's report with the recording it came from and
+    the registered part) and ``out/workpiece.json`` (the registered part alone); returns the
+    report as written."""
+    report = {**report, "recording": str(recording), "workpiece": registered.to_dict()}
+    _write(out / "registration.json", json.dumps(report, indent=1) + "\n")
+    _write(out / "workpiece.json", json.dumps(registered.to_dict()) + "\n")
+    return report
+
+
 def _write(file: Path, text: str) -> None:
     try:
         file.write_text(text)
@@ -247,9 +257,7 @@ def _run(args: argparse.Namespace) -> int:
     except (OSError, ValueError) as exc:
         raise CliError(f"{recording}: {exc}", EXIT_PROBLEM) from None
     fit, report, registered = fit_part(part, region, points, args)
-    report = {**report, "recording": str(recording), "workpiece": registered.to_dict()}
-    _write(args.out / "registration.json", json.dumps(report, indent=1) + "\n")
-    _write(args.out / "workpiece.json", json.dumps(registered.to_dict()) + "\n")
+    report = write_registration(args.out, report, recording, registered)
     if plan is not None:
         moved = fit.move(plan) if args.part == "cylinder" else move_path(plan, fit)
         _write(args.out / "moved.json", json.dumps(path_to_dict(moved), indent=1) + "\n")
