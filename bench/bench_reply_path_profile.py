@@ -12,7 +12,10 @@ dispatch, the write, the record, the timer). The after-reply work
 linearisation) is timed too: it is what the slack does so that the reply does not.
 
 ``python -m bench.bench_reply_path_profile --cprofile`` prints cProfile's view of
-``_on_data`` instead (per function, slower by the profiler's own cost).
+``_on_data`` instead (per function, slower by the profiler's own cost). ``--clock cpu``
+times each phase in the thread's CPU time (``time.thread_time_ns``) instead of the wall
+clock: on a loaded machine the time the thread was not running is left out, so two
+versions compare (the cache misses of a shared core stay in; each timer costs more).
 """
 
 from __future__ import annotations
@@ -53,9 +56,14 @@ def _owner(gw, path: str):
     return obj
 
 
-def _timed(fn: Callable, into: list[int], busy: Callable[[], bool] | None = None) -> Callable:
-    """``fn`` timed into ``into`` (ns), only the calls when ``busy()`` is true (if given)."""
-    clock = time.perf_counter_ns
+def _timed(
+    fn: Callable,
+    into: list[int],
+    busy: Callable[[], bool] | None = None,
+    clock: Callable[[], int] = time.perf_counter_ns,
+) -> Callable:
+    """``fn`` timed into ``into`` (ns of ``clock``), only the calls when ``busy()`` is true
+    (if given)."""
 
     def wrapper(*args, **kwargs):
         if busy is not None and not busy():
@@ -69,9 +77,9 @@ def _timed(fn: Callable, into: list[int], busy: Callable[[], bool] | None = None
     return wrapper
 
 
-def _instrument(gw) -> tuple[dict[str, list[int]], Callable[[], None]]:
-    """Wrap each phase (on the instance, or the module's function the step calls); the
-    durations per phase and what undoes the module's wrapping."""
+def _instrument(gw, clock: Callable[[], int]) -> tuple[dict[str, list[int]], Callable[[], None]]:
+    """Wrap each phase (on the instance, or the module's function the step calls), timed
+    by ``clock``; the durations per phase and what undoes the module's wrapping."""
     times: dict[str, list[int]] = {"whole _on_data": []}
     undo = []
     for label, path, attr in PHASES:
@@ -81,8 +89,8 @@ def _instrument(gw) -> tuple[dict[str, list[int]], Callable[[], None]]:
         times[label] = []
         # prepare_next is also called, with nothing to do, at the start of on_request
         busy = (lambda: bool(gw.path._unprepared)) if attr == "prepare_next" else None
-        setattr(owner, attr, _timed(getattr(owner, attr), times[label], busy))
-    gw._on_data = _timed(gw._on_data, times["whole _on_data"])
+        setattr(owner, attr, _timed(getattr(owner, attr), times[label], busy, clock))
+    gw._on_data = _timed(gw._on_data, times["whole _on_data"], clock=clock)
 
     def restore() -> None:
         for owner, attr, original in undo:
@@ -91,12 +99,16 @@ def _instrument(gw) -> tuple[dict[str, list[int]], Callable[[], None]]:
     return times, restore
 
 
-def measure(gap_s: float, n: int) -> dict[str, np.ndarray]:
-    """Per phase, its durations (us) over ``n`` requests, sleeping ``gap_s`` before each."""
+CLOCKS = {"wall": time.perf_counter_ns, "cpu": time.thread_time_ns}
+
+
+def measure(gap_s: float, n: int, clock: str = "wall") -> dict[str, np.ndarray]:
+    """Per phase, its durations (us of ``clock``, a key of :data:`CLOCKS`) over ``n``
+    requests, sleeping ``gap_s`` before each."""
     gw, one, _after = _harness(28_000)
     for c in range(1, 200):
         one(c)
-    times, restore = _instrument(gw)
+    times, restore = _instrument(gw, CLOCKS[clock])
     try:
         for c in range(200, 200 + n):
             if gap_s:
@@ -110,12 +122,12 @@ def measure(gap_s: float, n: int) -> dict[str, np.ndarray]:
     return out
 
 
-def run(quick: bool, n: int | None = None) -> str:
+def run(quick: bool, n: int | None = None, clock: str = "wall") -> str:
     n = n or (100 if quick else 600)
     gc_was = gc.isenabled()
     gc.disable()  # as the daemon runs
     try:
-        warm, cold = measure(0.0, n), measure(0.028, n)
+        warm, cold = measure(0.0, n, clock), measure(0.028, n, clock)
     finally:
         if gc_was:
             gc.enable()
@@ -131,8 +143,9 @@ def run(quick: bool, n: int | None = None) -> str:
             f"{np.percentile(c, 50):.1f} | {np.percentile(c, 99):.1f} |"
         )
     return "\n".join(lines) + (
-        f"\n\n{n} requests each way, three fresh samples queued before each. Nested phases "
-        "are part of the one above them; the timers themselves add about 0.2 us each. "
+        f"\n\n{n} requests each way, {clock} clock, three fresh samples queued before each. "
+        "Nested phases are part of the one above them; the timers themselves add about "
+        "0.2 us each (wall) or 1 us (cpu). "
         "prepare_next runs after the reply is written (the slack), not in the reply path."
     )
 
@@ -141,9 +154,15 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m bench.bench_reply_path_profile")
     parser.add_argument("--cprofile", action="store_true", help="cProfile of _on_data")
     parser.add_argument("-n", type=int, default=600, help="requests (default 600)")
+    parser.add_argument(
+        "--clock",
+        choices=sorted(CLOCKS),
+        default="wall",
+        help="time the phases by the wall clock (default) or the thread's CPU time",
+    )
     args = parser.parse_args(argv)
     if not args.cprofile:
-        print(run(quick=False, n=args.n))
+        print(run(quick=False, n=args.n, clock=args.clock))
         return 0
     gw, one, _after = _harness(28_000)
     for c in range(1, 200):

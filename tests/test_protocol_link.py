@@ -7,7 +7,7 @@ import random
 
 import pytest
 
-from valter.protocol.ddcmp import ControlFrame, ControlType, Framer
+from valter.protocol.ddcmp import ControlFrame, ControlType, DataFrame, Framer
 from valter.protocol.link import (
     DuplicateDiscarded,
     Link,
@@ -81,6 +81,28 @@ def test_send_before_running_is_refused() -> None:
     link = Link()
     with pytest.raises(LinkError, match="not running"):
         link.send(b"x", 0.0)
+
+
+@pytest.mark.parametrize("size", [0, 16384])
+def test_a_payload_no_data_message_carries_is_refused_when_queued(size: int) -> None:
+    line = Line()
+    line.start()
+    with pytest.raises(ValueError, match=f"payload of {size} bytes; .* 1..16383"):
+        line.a.send(bytes(size), line.now)
+    assert line.a.outstanding == 0 and not line.a.data_to_send()
+
+
+def test_data_messages_sent_are_the_frames_ddcmp_defines() -> None:
+    """The link's own encoding of a data message is DataFrame's, byte for byte (FRM-1)."""
+    line = Line()
+    line.start()
+    line.b.send(b"first", line.now)
+    line.run()
+    for payload in (b"\x11" * 11, bytes(range(256)) * 2):
+        line.a.send(payload, line.now)
+        wire = line.a.data_to_send()
+        assert wire == DataFrame(num=line.a.outstanding, resp=1, data=payload).encode()
+        line.b.receive(wire, line.now)
 
 
 def test_corrupted_frame_is_naked_and_retransmitted() -> None:

@@ -78,8 +78,21 @@ class DataFrame:
         if not 0 < count <= MAX_COUNT:
             raise ValueError(f"data length {count} outside 1..{MAX_COUNT} bytes")
         flags = (QSYNC if self.qsync else 0) | (SELECT if self.select else 0)
-        header = bytes((SOH, count & 0xFF, flags | count >> 8, self.resp, self.num, self.addr))
-        return _with_crc(header) + _with_crc(self.data)
+        return _data_bytes(flags | count >> 8, self.resp, self.num, self.addr, self.data)
+
+
+def encode_data(num: int, resp: int, data: bytes) -> bytes:
+    """The bytes of the data message ``num`` acknowledging ``resp``, to station 1, neither
+    QSYNC nor SELECT set: :meth:`DataFrame.encode` for a sender whose counters keep
+    ``num`` and ``resp`` in 0..255 and whose ``data`` has 1..:data:`MAX_COUNT` bytes
+    (the link checks the length when a message is queued), so nothing is checked here."""
+    count = len(data)
+    return _data_bytes(count >> 8, resp, num, STATION_ADDRESS, data)
+
+
+def _data_bytes(third: int, resp: int, num: int, addr: int, data: bytes) -> bytes:
+    header = bytes((SOH, len(data) & 0xFF, third, resp, num, addr))
+    return _with_crc(header) + _with_crc(data)
 
 
 @dataclass(frozen=True, slots=True)

@@ -7,7 +7,7 @@ from __future__ import annotations
 
 from collections import deque
 
-from valter.protocol.ddcmp import DataFrame, ack, rep, stack, strt
+from valter.protocol.ddcmp import MAX_COUNT, ack, encode_data, rep, stack, strt
 from valter.protocol.link_events import (
     LinkCounters,
     LinkError,
@@ -45,8 +45,10 @@ class LinkTransmitter:
         allows, else when acknowledgements open it."""
         if self.state is not LinkState.RUNNING:
             raise LinkError(f"link not running (state {self.state.value}); wait for LinkUp")
-        if not payload:
-            raise ValueError("empty payload; DDCMP data messages carry 1..16383 bytes")
+        if not 0 < len(payload) <= MAX_COUNT:
+            raise ValueError(
+                f"payload of {len(payload)} bytes; DDCMP data messages carry 1..{MAX_COUNT}"
+            )
         self._queue.append(bytes(payload))
         self._pump(now)
 
@@ -78,7 +80,7 @@ class LinkTransmitter:
         return self.line.send(len(frame), now)
 
     def _transmit(self, num: int, now: float) -> None:
-        frame = DataFrame(num=num, resp=self._r, data=self._unacked[num]).encode()
+        frame = encode_data(num, self._r, self._unacked[num])
         self._cleared[num] = self._emit(frame, now)
         self._ack_due = None  # the data message carries the acknowledgement
 

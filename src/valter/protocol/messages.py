@@ -114,6 +114,11 @@ class AlterStart:
         )  # fmt: skip
 
 
+#: every value of CYCLE_REQUEST's status byte as a :class:`Status` (unassigned bits kept,
+#: MSG-6), looked up rather than built per request
+_STATUSES = tuple(Status(value) for value in range(256))
+
+
 @dataclass(frozen=True, slots=True)
 class CycleRequest:
     """Controller -> host, at the start of every cycle: cycle number (mod 65536), status,
@@ -127,6 +132,8 @@ class CycleRequest:
 
     TYPE = MsgType.CYCLE_REQUEST
     _HEAD = struct.Struct("<BHBB")
+    #: the joint counts' layout by how many are carried (0..6)
+    _JOINTS = tuple(struct.Struct(f"<{n}h") for n in range(7))
 
     def encode(self) -> bytes:
         n = "CYCLE_REQUEST"
@@ -140,7 +147,7 @@ class CycleRequest:
         counts = [
             _count(n, f"joints[{i}]", v, JOINT_FB, -32768, 32767) for i, v in enumerate(self.joints)
         ]
-        return head + struct.pack(f"<{len(counts)}h", *counts)
+        return head + self._JOINTS[len(counts)].pack(*counts)
 
     def joint_numbers(self) -> tuple[int, ...]:
         """1-based numbers of the joints carried."""
@@ -158,8 +165,8 @@ class CycleRequest:
                 f"{count} (0..6)"
             )
         _length(payload, cls._HEAD.size + 2 * count, "CYCLE_REQUEST")
-        counts = struct.unpack_from(f"<{count}h", payload, cls._HEAD.size)
-        return cls(cycle, Status(status), first, tuple(c / JOINT_FB for c in counts))
+        counts = cls._JOINTS[count].unpack_from(payload, cls._HEAD.size)
+        return cls(cycle, _STATUSES[status], first, tuple([c / JOINT_FB for c in counts]))
 
 
 @dataclass(frozen=True, slots=True)
@@ -271,7 +278,7 @@ class AlterData:
     degrees (a rotation vector; resolution 0.001, range [-2.048, 2.047]), in WORLD or TOOL
     coordinates as the active mode says. Cumulative mode: this cycle's increment;
     non-cumulative mode: the whole offset. On the wire: six 12-bit two's-complement
-    counts, packed two per three bytes, low bits first."""
+    counts, packed two per three bytes, low bits first (MSG-14)."""
 
     cycle: int
     dx: float = 0.0
@@ -289,18 +296,30 @@ class AlterData:
         return (self.dx, self.dy, self.dz, self.rx, self.ry, self.rz)
 
     def encode(self) -> bytes:
-        n = "ALTER_DATA"
-        echo = _int(n, "echo", self.cycle, 0, 255)
-        counts = [
-            _count(n, axis, value, MM if i < 3 else DEG, STEP_MIN, STEP_MAX)
+        echo = _int("ALTER_DATA", "echo", self.cycle, 0, 255)
+        try:  # MSG-5, all six at once; a value it refuses is named by _checked_counts
+            counts = (
+                round(self.dx * MM), round(self.dy * MM), round(self.dz * MM),
+                round(self.rx * DEG), round(self.ry * DEG), round(self.rz * DEG),
+            )  # fmt: skip
+            if min(counts) < STEP_MIN or max(counts) > STEP_MAX:
+                counts = self._checked_counts()
+        except (ValueError, OverflowError):  # nan, infinite
+            counts = self._checked_counts()
+        c0, c1, c2, c3, c4, c5 = counts
+        # a pair (a, b) in three bytes, low bits first, is the 24-bit number a | b << 12
+        bits = (
+            (c0 & 0xFFF) | (c1 & 0xFFF) << 12 | (c2 & 0xFFF) << 24
+            | (c3 & 0xFFF) << 36 | (c4 & 0xFFF) << 48 | (c5 & 0xFFF) << 60
+        )  # fmt: skip
+        return bytes((self.TYPE, echo)) + bits.to_bytes(9, "little")
+
+    def _checked_counts(self) -> tuple[int, ...]:
+        """The counts, or :class:`FieldRangeError` naming the first value refused."""
+        return tuple(
+            _count("ALTER_DATA", axis, value, MM if i < 3 else DEG, STEP_MIN, STEP_MAX)
             for i, (axis, value) in enumerate(zip(AXES, self.vector, strict=True))
-        ]
-        out = bytearray((self.TYPE, echo))
-        for lo, hi in zip(counts[0::2], counts[1::2], strict=True):
-            lo &= 0xFFF
-            hi &= 0xFFF
-            out += bytes((lo & 0xFF, lo >> 8 | (hi & 0x0F) << 4, hi >> 4))
-        return bytes(out)
+        )
 
     @classmethod
     def decode(cls, payload: bytes) -> AlterData:

@@ -101,8 +101,11 @@ TOTAL_MAX_MM = 65535 / MM  # largest total-offset limit ALTER_START announces (6
 TOTAL_MAX_DEG = 65535 / DEG  # largest total-offset limit ALTER_START announces (65.535 deg)
 
 
+_NON_FINITE = (float("inf"), float("-inf"))
+
+
 def _count(msg: str, name: str, value: float, scale: int, low: int, high: int) -> int:
-    if value != value or value in (float("inf"), float("-inf")):
+    if value != value or value in _NON_FINITE:
         raise FieldRangeError(msg, name, value, low / scale, high / scale)
     count = round(value * scale)  # nearest, ties to even, in binary64 (MSG-5)
     if not low <= count <= high:
