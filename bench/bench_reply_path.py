@@ -4,9 +4,12 @@ request's bytes to its reply's bytes, warm and after the loop slept through a cy
 A :class:`gateway.loop.Gateway` (PUMA 560 correction with the null-space roll, WORLD
 cumulative mode, wall-clock sample choice) is fed CYCLE_REQUEST frames by a controller-side
 :class:`valter.protocol.Link` in the same thread; its replies go to an in-memory line. Per
-request: three fresh ultrasound samples queued, the request fed to ``_on_data`` (link,
-session, sample check, :meth:`Corrector.step`, ALTER_DATA encoded), and the daemon's
-after-reply work run (accounting, next-cycle preparation, samples, garbage collection).
+request: three ultrasound samples come and are checked as the loop's sample tick checks
+them between requests, the loop sleeps (or not), the request is fed to ``_on_data``
+(link, session, the sample's freshness, :meth:`Corrector.step`, ALTER_DATA encoded), and
+the daemon's after-reply work runs (accounting, next-cycle preparation, samples, garbage
+collection). ``late_samples``: the samples come after the sleep, just before the
+request, so the reply path checks them (a sample polled with its request).
 "Reply path" is the daemon's own latency figure (request read to reply written);
 "after-reply work" is the rest. Three ways: back to back (warm caches), and sleeping
 4 ms or 28 ms before each request, as the daemon sleeps in its loop between cycles: a
@@ -40,7 +43,9 @@ class _Line:
         pass
 
 
-def _harness(cycle_us: int):
+def _harness(cycle_us: int, late_samples: bool = False):
+    """The gateway, ``one(cycle, gap_s)`` (a cycle: samples, a sleep of ``gap_s``, the
+    request and its reply, the after-reply work) and the after-reply durations (ns)."""
     from gateway.config import build_config
     from gateway.loop import Gateway
     from gateway.telemetry import SensorMessage
@@ -94,8 +99,14 @@ def _harness(cycle_us: int):
 
     after: list[int] = []
 
-    def one(cycle: int) -> None:
-        gw.intake.take(sample() for _ in range(3))
+    def one(cycle: int, gap_s: float = 0.0) -> None:
+        if not late_samples:
+            gw.intake.take(sample() for _ in range(3))
+            gw.intake.drain()  # what the loop's sample tick does (gateway.loop)
+        if gap_s:
+            time.sleep(gap_s)
+        if late_samples:
+            gw.intake.take(sample() for _ in range(3))
         first = (2 * cycle) % 6
         joints = tuple(q[(first + i) % 6] for i in range(2))
         ctl.send(CycleRequest(cycle & 0xFFFF, first_joint=first, joints=joints).encode(), 0.0)
@@ -119,9 +130,7 @@ def _measure(cycle_us: int, gap_s: float, n: int) -> tuple[np.ndarray, np.ndarra
     after.clear()
     latencies = []
     for c in range(200, 200 + n):
-        if gap_s:
-            time.sleep(gap_s)
-        one(c)
+        one(c, gap_s)
         latencies.append(gw.books.deadline.last.latency_ms)
     return np.array(latencies) * 1e3, np.array(after) / 1e3
 

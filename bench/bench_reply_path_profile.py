@@ -102,18 +102,19 @@ def _instrument(gw, clock: Callable[[], int]) -> tuple[dict[str, list[int]], Cal
 CLOCKS = {"wall": time.perf_counter_ns, "cpu": time.thread_time_ns}
 
 
-def measure(gap_s: float, n: int, clock: str = "wall") -> dict[str, np.ndarray]:
+def measure(
+    gap_s: float, n: int, clock: str = "wall", late_samples: bool = False
+) -> dict[str, np.ndarray]:
     """Per phase, its durations (us of ``clock``, a key of :data:`CLOCKS`) over ``n``
-    requests, sleeping ``gap_s`` before each."""
-    gw, one, _after = _harness(28_000)
+    requests, sleeping ``gap_s`` before each (``late_samples``: see
+    :func:`bench.bench_reply_path._harness`)."""
+    gw, one, _after = _harness(28_000, late_samples)
     for c in range(1, 200):
         one(c)
     times, restore = _instrument(gw, CLOCKS[clock])
     try:
         for c in range(200, 200 + n):
-            if gap_s:
-                time.sleep(gap_s)
-            one(c)
+            one(c, gap_s)
     finally:
         restore()
     out = {k: np.array(v[-n:], dtype=float) / 1e3 for k, v in times.items()}
@@ -122,12 +123,12 @@ def measure(gap_s: float, n: int, clock: str = "wall") -> dict[str, np.ndarray]:
     return out
 
 
-def run(quick: bool, n: int | None = None, clock: str = "wall") -> str:
+def run(quick: bool, n: int | None = None, clock: str = "wall", late: bool = False) -> str:
     n = n or (100 if quick else 600)
     gc_was = gc.isenabled()
     gc.disable()  # as the daemon runs
     try:
-        warm, cold = measure(0.0, n, clock), measure(0.028, n, clock)
+        warm, cold = measure(0.0, n, clock, late), measure(0.028, n, clock, late)
     finally:
         if gc_was:
             gc.enable()
@@ -142,8 +143,9 @@ def run(quick: bool, n: int | None = None, clock: str = "wall") -> str:
             f"| {name} | {np.percentile(w, 50):.1f} | {np.percentile(w, 99):.1f} | "
             f"{np.percentile(c, 50):.1f} | {np.percentile(c, 99):.1f} |"
         )
+    samples = "polled with the request" if late else "checked before the sleep"
     return "\n".join(lines) + (
-        f"\n\n{n} requests each way, {clock} clock, three fresh samples queued before each. "
+        f"\n\n{n} requests each way, {clock} clock, three samples before each, {samples}. "
         "Nested phases are part of the one above them; the timers themselves add about "
         "0.2 us each (wall) or 1 us (cpu). "
         "prepare_next runs after the reply is written (the slack), not in the reply path."
@@ -160,9 +162,15 @@ def main(argv: list[str] | None = None) -> int:
         default="wall",
         help="time the phases by the wall clock (default) or the thread's CPU time",
     )
+    parser.add_argument(
+        "--late-samples",
+        action="store_true",
+        help="samples come just before each request, so its reply path checks them "
+        "(default: they came earlier in the cycle and the loop's sample tick checked them)",
+    )
     args = parser.parse_args(argv)
     if not args.cprofile:
-        print(run(quick=False, n=args.n, clock=args.clock))
+        print(run(quick=False, n=args.n, clock=args.clock, late=args.late_samples))
         return 0
     gw, one, _after = _harness(28_000)
     for c in range(1, 200):

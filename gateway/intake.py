@@ -8,10 +8,12 @@ attachment, before any parsing; refusals counted by the verifier's reason, e.g.
 ``unsigned`` or ``bad_signature``), then :class:`gateway.safety.SampleGate` (schema,
 range, time stamp).
 
-Samples are queued as they are polled from Zenoh. In wall-clock mode the reply path
-checks the newest (newest first until one is valid, at most :data:`REPLY_PATH_CHECKS`),
-the rest are checked after the reply (:meth:`SampleIntake.drain`), so every sample is
-checked, counted and recorded without making a reply wait for a backlog. Samples on keys
+Samples are queued as they are polled from Zenoh. Between requests the loop checks and
+records them as they come (:meth:`SampleIntake.drain`, in the slack after each poll), so
+in wall-clock mode the reply path checks only those polled with the request (newest first
+until one is valid, at most :data:`REPLY_PATH_CHECKS`; the rest after the reply) and
+otherwise only tests the freshness of the latest valid one: every sample is checked,
+counted and recorded once, without making a reply wait for a backlog. Samples on keys
 the gateway does not accept never reach this queue (the subscription names the configured
 sources); :meth:`SampleIntake.count_foreign` counts what a watching subscription saw of
 them, per source, in the slack.

@@ -48,8 +48,6 @@ LINGER_S = 0.25
 #: the stall monitor's sleep between wake-ups, and the GIL switch interval (s)
 STALL_PERIOD_S = 0.0005
 SWITCH_INTERVAL_S = 0.0005
-#: queued samples that force a drain even mid-ALTER (bounds memory if requests stop)
-INBOX_DRAIN = 256
 #: how often samples are polled between requests, without ALTER, and while a lockstep
 #: request waits (s)
 SAMPLE_POLL_S = 0.005
@@ -274,13 +272,14 @@ class Gateway(Dispatch):
             self.intake.take(self.books.telemetry.poll())
 
     def _sample_tick(self) -> None:
-        """Every :data:`SAMPLE_POLL_S`: poll samples (queued while ALTER runs: the reply
-        path checks the newest); queue the bus's work and the chunk check in the slack."""
+        """Every :data:`SAMPLE_POLL_S`: poll samples and check them (while ALTER runs, in
+        the slack: a reply then checks only the samples that came since, the rest of its
+        choice is a freshness test); queue the bus's work and the chunk check there too."""
         self._poll()
         if self.wait.pending or self.session.alter is None:
             self.intake.drain()
             self.wait.check()
-        elif len(self.intake) >= INBOX_DRAIN:
+        elif len(self.intake):
             self.slack.add(self._drain)
         self.slack.add(self.books.telemetry.serve)  # status queries, foreign samples
         if self.recorder is not None:  # its chunk check (due every check_period_s)
