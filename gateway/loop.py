@@ -78,6 +78,7 @@ class Gateway(Dispatch):
         self._stop: asyncio.Event | None = None
         self._alter_ended: asyncio.Event | None = None
         self._timer: asyncio.TimerHandle | None = None
+        self._timer_due = 0.0  # when it fires (time.monotonic)
         self.wait = LockstepWait(
             self.intake, self._poll, lambda s, f: self._loop.call_later(s, f),
             self._answer_now, config.lockstep_wait_ms / 1000.0, SAMPLE_WAIT_POLL_S,
@@ -191,9 +192,14 @@ class Gateway(Dispatch):
             self.transport.write(wire)
         due = self.session.next_deadline()
         if self._timer is not None:
+            # an earlier timer is kept: it fires, finds nothing due and arms for ``due``
+            # (each reply moves the REP timer later: no timer made and cancelled per reply)
+            if due is not None and self._timer_due <= due:
+                return
             self._timer.cancel()
             self._timer = None
         if due is not None and self._loop is not None:
+            self._timer_due = due
             self._timer = self._loop.call_later(max(0.0, due - time.monotonic()), self._tick)
 
     def _tick(self) -> None:

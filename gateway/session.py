@@ -179,7 +179,7 @@ class HostSession:
             self._count("reply_refused_no_session")
             return
         line = self.link.line
-        arrival = line.start(now) + frame_bytes("ALTER_DATA") * line.tb
+        arrival = line.start(now) + _REPLY_BYTES * line.tb
         judged = alter.machine.judge(data, arrival, keep=False)
         verdict = judged.verdict
         if verdict in (Verdict.DUPLICATE, Verdict.WRONG_CYCLE):
@@ -307,6 +307,10 @@ class HostSession:
         if self.link.running:
             self.link.send(Error(first, ErrorCode.VERSION, PROTOCOL_VERSION).encode(), now)
         out.append(LinkNotice(NoticeKind.VERSION, str(exc)))
+
+
+#: bytes on the wire of a reply (TIM-2)
+_REPLY_BYTES = frame_bytes("ALTER_DATA")
 
 
 def _boundary_passed(machine: AlterSession, request: int) -> bool:

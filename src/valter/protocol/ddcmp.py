@@ -237,10 +237,10 @@ class Framer:
     ) -> list[tuple[Frame | FrameError, int]]:
         """As :meth:`feed`, each item with the stream offset just after its last byte
         (bytes counted since the framer was made), for arrival times (TIM-10)."""
-        self._buf += data
-        out: list[Frame | FrameError] = []
-        ends: list[int] = []
         buf = self._buf
+        buf += data
+        base = self._consumed
+        out: list[tuple[Frame | FrameError, int]] = []
         pos = 0
         while True:
             match = _START.search(buf, pos)
@@ -249,14 +249,17 @@ class Framer:
                 # depend on how the stream was chunked (bounded by NOISE_RUN).
                 # A longer run is reported in slices of exactly NOISE_RUN bytes, which
                 # fall at the same stream offsets however the reads split (FRM-17).
+                slices = []
                 while len(buf) - pos >= NOISE_RUN:
-                    self._noise(bytes(buf[pos : pos + NOISE_RUN]), out)
+                    slices.append(self._noise(bytes(buf[pos : pos + NOISE_RUN])))
                     pos += NOISE_RUN
+                out += [(item, base + pos) for item in slices if item is not None]
                 break
             start = match.start()
             if start > pos:
-                self._noise(bytes(buf[pos:start]), out)
-                ends += [self._consumed + start] * (len(out) - len(ends))
+                noise = self._noise(bytes(buf[pos:start]))
+                if noise is not None:
+                    out.append((noise, base + start))
                 pos = start
             if len(buf) - pos < HEADER_LEN:
                 break
@@ -269,18 +272,18 @@ class Framer:
                 self._synced = False
             else:  # a valid frame (for this station or not) restores sync (FRM-7)
                 self._synced = True
-            out.append(item)
             pos += used
-            ends.append(self._consumed + pos)
-        ends += [self._consumed + pos] * (len(out) - len(ends))
+            out.append((item, base + pos))
         del buf[:pos]
-        self._consumed += pos
-        return list(zip(out, ends, strict=True))
+        self._consumed = base + pos
+        return out
 
-    def _noise(self, junk: bytes, out: list[Frame | FrameError]) -> None:
-        if any(b not in _FILL for b in junk):
-            out.append(FrameError(NOISE, junk))
-            self._synced = False
+    def _noise(self, junk: bytes) -> FrameError | None:
+        """A run of bytes that start no frame: reported unless it is SYN and DEL fill."""
+        if all(b in _FILL for b in junk):
+            return None
+        self._synced = False
+        return FrameError(NOISE, junk)
 
     def close(self) -> list[Frame | FrameError]:
         """End of stream: report a partial frame left in the buffer, then reset. Frames that
@@ -292,8 +295,8 @@ class Framer:
         if not rest:
             return out
         if rest[0] not in (SOH, ENQ, DLE):
-            self._noise(rest, out)
-            return out
+            noise = self._noise(rest)
+            return [] if noise is None else [noise]
         out.append(FrameError(TRUNCATED, rest, detail=f"{len(rest)} bytes of an unfinished frame"))
         inner = Framer(self.max_data)
         found = inner.feed(rest[1:]) + inner.close()

@@ -40,6 +40,8 @@ from valter.protocol.wire_types import (  # the vocabulary, also importable from
     _int,
 )
 
+_CUMULATIVE, _WORLD = int(AlterMode.CUMULATIVE), int(AlterMode.WORLD)
+
 
 @dataclass(frozen=True, slots=True)
 class AlterStart:
@@ -65,13 +67,14 @@ class AlterStart:
     TYPE = MsgType.ALTER_START
     _FMT = struct.Struct("<BBHBBBHHHHHB")
 
+    # int() first: IntFlag's own ``&`` is Python code, and the reply path asks these
     @property
     def cumulative(self) -> bool:
-        return bool(self.mode & AlterMode.CUMULATIVE)
+        return bool(int(self.mode) & _CUMULATIVE)
 
     @property
     def world(self) -> bool:
-        return bool(self.mode & AlterMode.WORLD)
+        return bool(int(self.mode) & _WORLD)
 
     def encode(self) -> bytes:
         n = "ALTER_START"
@@ -117,6 +120,11 @@ class AlterStart:
 #: every value of CYCLE_REQUEST's status byte as a :class:`Status` (unassigned bits kept,
 #: MSG-6), looked up rather than built per request
 _STATUSES = tuple(Status(value) for value in range(256))
+#: the 1-based joint numbers a request carries, by its first joint (0..5) and count (0..6)
+_JOINT_NUMBERS = tuple(
+    tuple(tuple((first + i) % 6 + 1 for i in range(count)) for count in range(7))
+    for first in range(6)
+)
 
 
 @dataclass(frozen=True, slots=True)
@@ -150,8 +158,9 @@ class CycleRequest:
         return head + self._JOINTS[len(counts)].pack(*counts)
 
     def joint_numbers(self) -> tuple[int, ...]:
-        """1-based numbers of the joints carried."""
-        return tuple((self.first_joint + i) % 6 + 1 for i in range(len(self.joints)))
+        """1-based numbers of the joints carried (a valid request: first joint 0..5, at
+        most six joints, as :meth:`decode` makes them and :meth:`encode` checks)."""
+        return _JOINT_NUMBERS[self.first_joint][len(self.joints)]
 
     @classmethod
     def decode(cls, payload: bytes) -> CycleRequest:
