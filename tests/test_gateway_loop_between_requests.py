@@ -1,7 +1,9 @@
-"""While ALTER runs, the loop's sample tick checks the samples it polls between requests
-(gateway/loop.py, gateway/intake.py), so a request whose samples came earlier in the cycle
-only tests the freshness of the latest valid one: no sample is checked twice, none on the
-reply path that a tick could have checked."""
+"""What the loop does between requests so that a request's reply does not (gateway/loop.py):
+while ALTER runs, the sample tick checks the samples it polls (gateway/intake.py), so a
+request whose samples came earlier in the cycle only tests the freshness of the latest
+valid one (no sample checked twice, none on the reply path that a tick could have
+checked); and the link's timer is armed for the earliest time the link has work, kept
+when that time moves later (as each reply moves the REP timer), re-armed when earlier."""
 
 from __future__ import annotations
 
@@ -50,5 +52,27 @@ def test_samples_polled_between_requests_are_checked_before_the_next_request() -
         gate.offer = checked_on_the_reply_path  # type: ignore[method-assign]
         chosen = gw.intake.newest_valid(time.monotonic_ns(), gw._max_age_ns)
         assert chosen is not None and chosen.seq == 3
+    finally:
+        gw._loop.close()
+
+
+def test_the_link_timer_is_kept_when_the_link_is_due_later_and_moved_when_earlier() -> None:
+    gw = Gateway(build_config({"port": "mem"}))
+    gw._loop = asyncio.new_event_loop()
+    try:
+        link = gw.session.link
+        gw.session.start(time.monotonic())  # STRT, repeated after start_timeout
+        gw._flush()
+        first = gw._timer
+        assert first is not None and gw._timer_due == link.next_deadline()
+        link._timer = link.next_deadline() + 0.5  # later: the armed timer fires first
+        gw._flush()
+        assert gw._timer is first and not first.cancelled()
+        link._timer = gw._timer_due - 0.2  # earlier: armed anew
+        gw._flush()
+        assert first.cancelled() and gw._timer is not first
+        assert gw._timer_due == link.next_deadline()
+        gw._tick()  # early: nothing is due yet, and it is armed again
+        assert gw._timer is not None and gw._timer_due == link.next_deadline()
     finally:
         gw._loop.close()
