@@ -97,10 +97,10 @@ def _project(
     s0, s1, s2 = step
     c0, c1, c2 = cap
     x0, x1, x2 = wanted[0] - b0, wanted[1] - b1, wanted[2] - b2
-    d0, d1, d2 = min(max(x0, -s0), s0), min(max(x1, -s1), s1), min(max(x2, -s2), s2)
+    d0, d1, d2 = _clip(x0, s0), _clip(x1, s1), _clip(x2, s2)
     clamped_step = d0 != x0 or d1 != x1 or d2 != x2
     y0, y1, y2 = b0 + d0, b1 + d1, b2 + d2
-    a0, a1, a2 = min(max(y0, -c0), c0), min(max(y1, -c1), c1), min(max(y2, -c2), c2)
+    a0, a1, a2 = _clip(y0, c0), _clip(y1, c1), _clip(y2, c2)
     clamped_total = a0 != y0 or a1 != y1 or a2 != y2
     d0, d1, d2 = a0 - b0, a1 - b1, a2 - b2
     n = d0 * d0 + d1 * d1 + d2 * d2
@@ -117,8 +117,16 @@ def _project(
     if not (
         d0 * d0 + d1 * d1 + d2 * d2 <= s0 * s0
         and a0 * a0 + a1 * a1 + a2 * a2 <= c0 * c0
-        and abs(d0) <= s0 and abs(d1) <= s1 and abs(d2) <= s2
-        and abs(a0) <= c0 and abs(a1) <= c1 and abs(a2) <= c2
+        and -s0 <= d0 <= s0 and -s1 <= d1 <= s1 and -s2 <= d2 <= s2
+        and -c0 <= a0 <= c0 and -c1 <= a1 <= c1 and -c2 <= a2 <= c2
     ):  # fmt: skip
         return [b0, b1, b2], clamped_step, clamped_total
     return [a0, a1, a2], clamped_step, clamped_total
+
+
+def _clip(x: int, limit: int) -> int:
+    """``x`` within ``+-limit`` (``limit`` >= 0): ``min(max(x, -limit), limit)`` without
+    the two builtin calls."""
+    if x > limit:
+        return limit
+    return -limit if x < -limit else x
