@@ -65,7 +65,10 @@ class Bookkeeping:
 
     # --- sessions and cycles ---------------------------------------------------------
     def begin_session(self) -> None:
-        self.stall.resume()  # watched only while ALTER runs: idle, it would cost CPU
+        if self.config.clock == "wall":
+            # watched only while ALTER runs on the wall clock: idle it would cost CPU, and
+            # in lockstep no deadline applies (gateway.deadline), so there is nothing to class
+            self.stall.resume()
         self._session_cycles = 0
         self.deadline.begin()
         self.stats.controller.begin()
@@ -150,5 +153,6 @@ class Bookkeeping:
             "samples_rejected_by_source": gate.log.by_source(),
             "host_stalls": self.stall.summary().count,
             "status_queries": dict(self.telemetry.queries) if self.telemetry else {},
+            "zenoh_refused": self.telemetry.refusals() if self.telemetry else {},
             **extra,
         }

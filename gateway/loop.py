@@ -5,13 +5,15 @@ Per CYCLE_REQUEST, nothing else before the write: the request's last byte is rea
 one, never waiting; lockstep: the one tagged with the request's cycle, waiting at most
 ``lockstep_wait_ms``) -> :meth:`gateway.reply.ReplyPath.on_request` -> the reply is
 written (``written_ns``) -> its :class:`gateway.records.CycleRecord` is handed on. Once
-every request of the read is answered, :class:`gateway.slack.Slack` runs the rest one
-item per loop turn, each isolated: the next cycle's preparation, the bookkeeping
-(:class:`gateway.bookkeeping.Bookkeeping`), the remaining samples, the status queries,
-the recording's chunk check and a garbage collection.
+every request of the read is answered (and, under SCHED_FIFO, after a 0.2 ms pause that
+leaves the CPU to the kernel's work carrying the replies: gateway.timing_log),
+:class:`gateway.slack.Slack` runs the rest one item per loop turn, each isolated: the
+next cycle's preparation, the bookkeeping (:class:`gateway.bookkeeping.Bookkeeping`), the
+remaining samples, a garbage collection, the status queries and the recording's chunk
+check.
 
-A lost port closes the transport and reopens the same path with exponential backoff,
-then restarts the link; a link restart or ALTER_END from the controller drops the
+A lost port closes the transport and reopens the same path with exponential backoff
+(gateway.port), then restarts the link; a link restart or ALTER_END from the controller drops the
 session. SIGINT/SIGTERM end ALTER (ALTER_END, waiting up to 1 s for the controller's
 answer), flush the recording and return 0.
 """
@@ -21,7 +23,6 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import gc
-import logging
 import signal
 import sys
 import time
@@ -33,12 +34,14 @@ from gateway.correction import Measurement
 from gateway.dispatch import Dispatch
 from gateway.feedback import JointFeedback
 from gateway.intake import LockstepWait, SampleIntake, Verifier
+from gateway.port import PortKeeper
 from gateway.recorder import GatewayRecorder
 from gateway.records import CycleRecord
 from gateway.reply import ReplyPath
 from gateway.safety import SampleGate
 from gateway.slack import SLICE_BUDGET_NS, GarbageCollection, Slack
-from gateway.transport import Backoff, SerialTransport
+from gateway.timing_log import LoopTimes
+from gateway.transport import SerialTransport
 from valter import realtime
 from valter.protocol import CycleRequest
 
@@ -53,6 +56,11 @@ SWITCH_INTERVAL_S = 0.0005
 SAMPLE_POLL_S = 0.005
 SAMPLE_POLL_IDLE_S = 0.05
 SAMPLE_WAIT_POLL_S = 0.0005
+#: while replies were written this recently (ns), the periodic slack work (status queries,
+#: the recording's chunk check) follows each reply instead of the sample tick: at the
+#: tick's own phase it could be running when a request's last byte came (the timing log
+#: showed paced requests waiting for the chunk check, bench.bench_controller_view)
+REPLYING_NS = 100_000_000
 
 
 class Gateway(Dispatch):
@@ -69,12 +77,14 @@ class Gateway(Dispatch):
             gate, verifier, self.recorder.write_sample if self.recorder else None
         )
         self.path = ReplyPath(config, JointFeedback())
-        self.transport: SerialTransport | None = None
         self._zenoh = None
-        self._connecting: asyncio.Task | None = None
-        self._backoff = Backoff(config.reopen_initial_s, config.reopen_max_s)
         self._loop: asyncio.AbstractEventLoop | None = None
-        self.slack = Slack(lambda f: self._loop.call_soon(f))
+        self.slack = Slack(lambda f: self._loop.call_soon(self.times.run, self.slack, f))
+        self.times = LoopTimes.of(config.timing_log, config.realtime_priority, self.slack)
+        self.port = PortKeeper(
+            config, self.books, self.times.reader(self._on_data), self._port_opened,
+            self._port_lost, lambda: self._stop is None or self._stop.is_set(),
+        )  # fmt: skip
         self._stop: asyncio.Event | None = None
         self._alter_ended: asyncio.Event | None = None
         self._timer: asyncio.TimerHandle | None = None
@@ -87,6 +97,8 @@ class Gateway(Dispatch):
         self._gc = GarbageCollection()
         self._started_mono = time.monotonic()
         self._max_age_ns = int(config.max_age_ms * 1e6)
+        self._chunk_check = (self.recorder.flush_if_due,) if self.recorder else ()
+        self._periodic: tuple = ()  # status queries (once Zenoh is up) and the chunk check
 
     # --- life cycle ------------------------------------------------------------------
     async def run(self) -> int:
@@ -112,12 +124,13 @@ class Gateway(Dispatch):
                 self._zenoh, cfg.robot, cfg.sources, status, self._started_mono,
                 self.intake.count_foreign,
             )  # fmt: skip
+            self._periodic = (self.books.telemetry.serve, *self._chunk_check)
             self._sample_tick()
             if cfg.duration_s:
                 loop.call_later(cfg.duration_s, self.request_stop, "duration reached")
-            self._connecting = asyncio.create_task(self._connect())
+            self.port.open(loop)
             await self._stop.wait()
-            self._connecting.cancel()
+            self.port.cancel()
             await self._end_alter_on_exit()
             await asyncio.sleep(LINGER_S)  # acknowledge the controller's last messages
             self.slack.run_all()
@@ -139,52 +152,33 @@ class Gateway(Dispatch):
     def _close(self) -> None:
         if self._timer is not None:
             self._timer.cancel()
-        if self.transport is not None:
-            self.transport.close()
+        self.port.close()
         if self.books.telemetry is not None:
             self.books.telemetry.close()
         if self._zenoh is not None:
             self._zenoh.close()
         self.stall.stop()
+        self.times.close()
         self.books.close(self.summary())
 
-    # --- the port --------------------------------------------------------------------
-    async def _connect(self, wait_s: float = 0.0) -> None:
-        """Open the port after ``wait_s``, retrying with exponential backoff (logged once
-        per backoff step, not per retry); then start the link."""
-        await asyncio.sleep(wait_s)
-        while True:
-            try:
-                self.transport = SerialTransport(
-                    self._loop, self.config.port, self.config.baud, self._on_data, self._on_lost
-                )
-                break
-            except OSError as exc:  # valter.line.LineError: absent or refused, may come back
-                self.books.count("port_open_failures")
-                delay, step = self._backoff.failed()
-                if step:
-                    msg = f"cannot open {self.config.port}: {exc}; retrying in {delay:g} s"
-                    self.books.event("port", msg, logging.WARNING)
-                await asyncio.sleep(delay)
-        self._backoff.opened()
-        self.books.count("port_opened")
-        self.books.event("port", f"opened {self.config.port}")
+    # --- the port (gateway.port) ------------------------------------------------------
+    @property
+    def transport(self) -> SerialTransport | None:
+        return self.port.transport
+
+    @transport.setter
+    def transport(self, transport: SerialTransport | None) -> None:
+        self.port.transport = transport
+
+    def _port_opened(self) -> None:
         self.books.state = "linking"
         self.session.start(time.monotonic())
         self._flush()
 
-    def _on_lost(self, reason: str) -> None:
-        self.books.count("port_lost")
-        wait_s, step = self._backoff.lost()
-        if step:
-            msg = f"lost {self.config.port}: {reason}; reopening in {wait_s:g} s"
-            self.books.event("port", msg, logging.WARNING)
-        self.transport = None
+    def _port_lost(self, reason: str) -> None:
         self.session.link.halt()
         self.session.alter = None  # lost with the line
         self.drop_session("port lost")
-        if self._stop is not None and not self._stop.is_set():
-            self._connecting = self._loop.create_task(self._connect(wait_s))
 
     def _flush(self) -> None:
         wire = self.session.data_to_send()
@@ -200,7 +194,8 @@ class Gateway(Dispatch):
             self._timer = None
         if due is not None and self._loop is not None:
             self._timer_due = due
-            self._timer = self._loop.call_later(max(0.0, due - time.monotonic()), self._tick)
+            wait_s = max(0.0, due - time.monotonic())
+            self._timer = self._loop.call_later(wait_s, self.times.timed, "link_timer", self._tick)
 
     def _tick(self) -> None:
         self._timer = None
@@ -249,7 +244,10 @@ class Gateway(Dispatch):
         record.written_ns = time.monotonic_ns()
         record.cpu_ns = time.thread_time_ns() - cpu_ns
         self._records.append(record)
-        self.slack.add(self.path.prepare_next, self._account, self._drain, self._gc.collect)
+        self.slack.add(
+            self.path.prepare_next, self._account, self._drain, self._gc.collect, *self._periodic
+        )
+        self.times.replied(request.cycle, read_ns, record.written_ns)
 
     def _answer_now(
         self, request: CycleRequest, read_ns: int, m: Measurement | None, extra: tuple[str, ...]
@@ -280,19 +278,20 @@ class Gateway(Dispatch):
     def _sample_tick(self) -> None:
         """Every :data:`SAMPLE_POLL_S`: poll samples and check them (while ALTER runs, in
         the slack: a reply then checks only the samples that came since, the rest of its
-        choice is a freshness test); queue the bus's work and the chunk check there too."""
+        choice is a freshness test); queue the bus's work and the chunk check in the slack,
+        unless replies flow (then they follow each reply)."""
         self._poll()
         if self.wait.pending or self.session.alter is None:
             self.intake.drain()
             self.wait.check()
         elif len(self.intake):
             self.slack.add(self._drain)
-        self.slack.add(self.books.telemetry.serve)  # status queries, foreign samples
-        if self.recorder is not None:  # its chunk check (due every check_period_s)
-            self.slack.add(self.recorder.flush_if_due)
+        if time.monotonic_ns() - self.times.last_reply_ns > REPLYING_NS:
+            self.slack.add(*self._periodic)  # else after each reply
         if not self._stop.is_set():
             idle = self.session.alter is None
-            self._loop.call_later(SAMPLE_POLL_IDLE_S if idle else SAMPLE_POLL_S, self._sample_tick)
+            wait_s = SAMPLE_POLL_IDLE_S if idle else SAMPLE_POLL_S
+            self._loop.call_later(wait_s, self.times.timed, "sample_tick", self._sample_tick)
 
     def on_session_dropped(self) -> None:
         self.wait.cancel()

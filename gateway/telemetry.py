@@ -22,6 +22,10 @@ Zenoh channel that the loop drains, so they never take the GIL from the loop.
   :data:`gateway.loop.SAMPLE_POLL_S`, with the loop's current counters), at most
   :data:`STATUS_RATE` per second (:data:`STATUS_BURST` at once): a query flood cannot take
   the loop's time.
+- **Zenoh's own refusals**: the sessions Zenoh's authentication refused and the messages
+  its access control dropped never reach Python; ``valter-gateway`` counts them from
+  Zenoh's log (:mod:`valter.bus.refusal_tap`) and :meth:`Telemetry.refusals` gives them
+  to the status counters (``zenoh_refused_<reason>``) and the summary.
 """
 
 from __future__ import annotations
@@ -40,6 +44,8 @@ from valter.bus import (
     GatewayStatus,
     cycle_key,
     declare_stream_publisher,
+    query_json,
+    refusal_tap,
     sensor_key,
     sensor_samples_selector,
     status_key,
@@ -57,6 +63,11 @@ MAX_PAYLOAD_BYTES = MAX_SAMPLE_BYTES
 QUERY_QUEUE = 64
 STATUS_RATE = 50.0
 STATUS_BURST = 10.0
+#: why a gateway counts no Zenoh refusals (valter-gateway taps them when its Zenoh config
+#: authenticates or has access control)
+NOT_TAPPED = "the session has neither authentication nor access control"
+#: how long the gateway waits at its end for the routers' refusal counts (s)
+ROUTER_QUERY_S = 1.0
 
 
 @dataclass(frozen=True)
@@ -86,6 +97,8 @@ class Telemetry:
         import zenoh
 
         self.robot = robot
+        self._session = session
+        self._routers: list[dict] = []
         self._status = status
         self._status_key = status_key(robot)
         self._started_mono = started_mono
@@ -169,14 +182,37 @@ class Telemetry:
             )
             return
         self.queries["answered"] += 1
+        status = self._status()
+        refused = self.refusals()["refused"]
         now = dataclasses.replace(
-            self._status(),
+            status,
             stamp_ns=time.time_ns(),
             uptime_s=time.monotonic() - self._started_mono,
+            counters={**status.counters, **{f"zenoh_refused_{k}": v for k, v in refused.items()}},
         )
         query.reply(self._status_key, now.encode())
 
+    def refusals(self) -> dict:
+        """Zenoh's own refusals in this process (:mod:`valter.bus.refusal_tap`): the
+        sessions its authentication turned away and the messages its access control
+        dropped, by reason (``refused``) and by who and key (``detail``), and ``where``
+        they were counted; after :meth:`close`, ``routers`` holds what the Zenoh routers
+        in reach (``valter router``) refused, one entry per router, when any answered."""
+        tap = refusal_tap.current()
+        if tap is None:
+            out = {"refused": {}, "detail": {}, "where": "not counted: " + NOT_TAPPED}
+        else:
+            out = tap.summary()
+        if self._routers:
+            out["routers"] = self._routers
+        return out
+
     def close(self) -> None:
+        # the routers' counts while their links are up (nothing answers without a router),
+        # then this process's final counts
+        self._routers = query_json(self._session, refusal_tap.ROUTER_KEY, ROUTER_QUERY_S)
+        if (tap := refusal_tap.current()) is not None:
+            tap.close()
         for subscriber in self._subscribers:
             subscriber.undeclare()
         self._watcher.undeclare()

@@ -16,6 +16,8 @@ from pathlib import Path
 
 import pytest
 
+from gateway.timing_log import read_timing_log
+from tests.program_pose import program_pose
 from valter.bus import (
     CycleState,
     LatestSubscriber,
@@ -28,8 +30,6 @@ from valter.bus import (
     status_key,
 )
 from valter.bus.payloads import UltrasoundSample
-from valter.kinematics import ArmConfig, Puma560
-from valter.paths import Cylinder, circles_program
 from valter.protocol import (
     AlterData,
     AlterEnd,
@@ -41,19 +41,12 @@ from valter.protocol import (
     ErrorCode,
     Link,
     LinkUp,
-    LocationReport,
     MessageReceived,
     decode,
 )
 from valter.recording import read_recording
 
-PROGRAM = circles_program(Cylinder())
-LOC = PROGRAM.points[5]
-Q = Puma560(tool=PROGRAM.tool, wrist_limits=False).ik(LOC, ArmConfig.parse("FLIP"))
-
-
-def _wrap(a: float) -> float:
-    return ((a + 180.0) % 360.0) - 180.0
+REPORT, Q = program_pose(5)
 
 
 class Controller:
@@ -112,10 +105,7 @@ class Controller:
 
     def start_alter(self, mode: int = 3) -> None:
         self.send(AlterStart(AlterMode(mode)))
-        loc = LOC
-        self.send(
-            LocationReport(0, loc.x, loc.y, loc.z, _wrap(loc.o), _wrap(loc.a), _wrap(loc.t), Q)
-        )
+        self.send(REPORT)
 
     def request(self, cycle: int, corrupt: bool = False, timeout: float = 2.0) -> AlterData:
         first = (2 * cycle) % 6
@@ -197,6 +187,17 @@ def rig(tmp_path):
     controller.close()
 
 
+def gateway_and_sensor(rig, *extra: str) -> tuple[subprocess.Popen, Sensor]:
+    """The gateway started with ``extra`` and its link up, and a :class:`Sensor` on its
+    Zenoh port given 0.5 s to reach it (the Zenoh link between the two sessions)."""
+    controller, start, zport, _record = rig
+    gateway = start(*extra)
+    controller.wait_up()
+    sensor = Sensor(zport)
+    time.sleep(0.5)
+    return gateway, sensor
+
+
 def _stop(proc: subprocess.Popen, signalled: bool = False) -> tuple[int, dict]:
     if not signalled:
         proc.send_signal(signal.SIGTERM)
@@ -207,7 +208,8 @@ def _stop(proc: subprocess.Popen, signalled: bool = False) -> tuple[int, dict]:
 
 def test_wall_clock_session_recovery_shutdown_and_replay(rig):
     controller, start, zport, record = rig
-    gateway = start("--max-age-ms", "2000")
+    timing = record.with_name("timing.jsonl")
+    gateway = start("--max-age-ms", "2000", "--timing-log", str(timing))
     controller.wait_up()
     sensor = Sensor(zport)
     cycles = LatestSubscriber(sensor.session, cycle_key("puma"))
@@ -253,6 +255,12 @@ def test_wall_clock_session_recovery_shutdown_and_replay(rig):
         sensor.close()
     assert code == 0, summary
     assert summary["cycles"] == 50 and summary["sessions"] >= 2
+    # --timing-log: one line per reply, the loop's times on the monotonic clock in order
+    times = read_timing_log(timing)
+    assert [t["cycle"] for t in times] == [*range(40), *range(100, 110)]
+    assert all(0 < t["idle_ns"] <= t["read_ns"] < t["written_ns"] for t in times)
+    slack = summary["loop_slice_max_ms_by_work"]  # the slack items by name
+    assert {t["idle_after"] for t in times} <= {"read", "link_timer", "sample_tick", *slack}
     rec = read_recording(record)
     assert not rec.truncated
     events = [m.data["kind"] for m in rec.topic("/gateway/event")]
@@ -266,11 +274,8 @@ def test_wall_clock_session_recovery_shutdown_and_replay(rig):
 
 
 def test_bad_sensor_data_holds_then_ends_alter(rig):
-    controller, start, zport, record = rig
-    gateway = start("--max-age-ms", "50", "--hold-limit-ms", "300")
-    controller.wait_up()
-    sensor = Sensor(zport)
-    time.sleep(0.5)
+    controller, _start, _zport, record = rig
+    gateway, sensor = gateway_and_sensor(rig, "--max-age-ms", "50", "--hold-limit-ms", "300")
     try:
         controller.start_alter(mode=0)
         first = None
