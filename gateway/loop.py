@@ -51,8 +51,6 @@ LINGER_S = 0.25
 #: the stall monitor's sleep between wake-ups, and the GIL switch interval (s)
 STALL_PERIOD_S = 0.0005
 SWITCH_INTERVAL_S = 0.0005
-#: queued samples that force a drain even mid-ALTER (bounds memory if requests stop)
-INBOX_DRAIN = 256
 #: how often samples are polled between requests, without ALTER, and while a lockstep
 #: request waits (s)
 SAMPLE_POLL_S = 0.005
@@ -90,6 +88,7 @@ class Gateway(Dispatch):
         self._stop: asyncio.Event | None = None
         self._alter_ended: asyncio.Event | None = None
         self._timer: asyncio.TimerHandle | None = None
+        self._timer_due = 0.0  # when it fires (time.monotonic)
         self.wait = LockstepWait(
             self.intake, self._poll, lambda s, f: self._loop.call_later(s, f),
             self._answer_now, config.lockstep_wait_ms / 1000.0, SAMPLE_WAIT_POLL_S,
@@ -187,9 +186,14 @@ class Gateway(Dispatch):
             self.transport.write(wire)
         due = self.session.next_deadline()
         if self._timer is not None:
+            # an earlier timer is kept: it fires, finds nothing due and arms for ``due``
+            # (each reply moves the REP timer later: no timer made and cancelled per reply)
+            if due is not None and self._timer_due <= due:
+                return
             self._timer.cancel()
             self._timer = None
         if due is not None and self._loop is not None:
+            self._timer_due = due
             wait_s = max(0.0, due - time.monotonic())
             self._timer = self._loop.call_later(wait_s, self.times.timed, "link_timer", self._tick)
 
@@ -272,14 +276,15 @@ class Gateway(Dispatch):
             self.intake.take(self.books.telemetry.poll())
 
     def _sample_tick(self) -> None:
-        """Every :data:`SAMPLE_POLL_S`: poll samples (queued while ALTER runs: the reply
-        path checks the newest); queue the bus's work and the chunk check in the slack,
+        """Every :data:`SAMPLE_POLL_S`: poll samples and check them (while ALTER runs, in
+        the slack: a reply then checks only the samples that came since, the rest of its
+        choice is a freshness test); queue the bus's work and the chunk check in the slack,
         unless replies flow (then they follow each reply)."""
         self._poll()
         if self.wait.pending or self.session.alter is None:
             self.intake.drain()
             self.wait.check()
-        elif len(self.intake) >= INBOX_DRAIN:
+        elif len(self.intake):
             self.slack.add(self._drain)
         if time.monotonic_ns() - self.times.last_reply_ns > REPLYING_NS:
             self.slack.add(*self._periodic)  # else after each reply
