@@ -28,6 +28,7 @@ from typing import Any
 
 from mcap.writer import CompressionType, IndexType, Writer
 
+from valter.recording.chunk_index import spill_chunk_index
 from valter.recording.tail import FooterTailFile
 from valter.schema import Record
 
@@ -70,6 +71,9 @@ class Recorder:
         self._writer = Writer(
             self._file, chunk_size=chunk_size, compression=kinds[compression], index_types=indexes
         )
+        # its chunk index (one record per chunk) waits on disk for the summary, not in
+        # memory: a recording of any length costs the same memory (.chunk_index)
+        self._chunk_index = spill_chunk_index(self._writer, self.path.parent)
         self._writer.start(profile=profile, library="valter")
         self._lock = threading.Lock()
         self._channels: dict[str, int] = {}
@@ -241,5 +245,6 @@ class Recorder:
             self._closed = True
             self._writer.finish()
             self._file.close()
+            self._chunk_index.close()
         if self._flusher is not None:
             self._flusher.join()
