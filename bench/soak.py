@@ -59,10 +59,26 @@ def growth_mb_per_h(times_s: list[float], values: list[float]) -> float | None:
     return float(np.polyfit(t, np.asarray(values[1:]), 1)[0])
 
 
+def _cycles(text: str) -> int:
+    try:
+        n = int(text)
+    except ValueError:
+        n = -1
+    if not 0 <= n <= 255:
+        raise argparse.ArgumentTypeError(f"{text!r}; allowed: an integer in 0..255")
+    return n
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m bench.soak", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)  # fmt: skip
     p.add_argument("--doc", type=Path, help="replace the soak section of FILE (a .md)")
+    p.add_argument(
+        "--timeout-cycles", type=_cycles, metavar="N",
+        help="the emulator's --timeout-cycles (consecutive misses before REPLY_TIMEOUT, "
+        "0-255; default the emulator's): 255 keeps one ALTER session per pass on a loaded "
+        "machine, to compare long sessions with many short ones",
+    )  # fmt: skip
     args = p.parse_args(argv)
     try:
         seconds = float(os.environ.get("VALTER_SOAK_SECONDS", "3600"))
@@ -75,6 +91,8 @@ def main(argv: list[str] | None = None) -> int:
     passes = max(1, int(seconds / SCAN_S) + 1)
     rt = realtime_flags()
     emulator_rt = ("--realtime-priority", str(RT_PRIORITY + 10)) if rt else ()
+    if args.timeout_cycles is not None:
+        emulator_rt += ("--timeout-cycles", str(args.timeout_cycles))
     spec = LoopSpec(
         clock="wall", relay=False, rings=2, repeat=passes, timeout_s=seconds + 120,
         sensor_args=("--trigger", "rate", "--rate", "1000"),

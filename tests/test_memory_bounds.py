@@ -58,3 +58,53 @@ def test_a_recording_s_memory_does_not_grow_with_its_chunks(tmp_path: Path) -> N
     assert [m.data["i"] for m in read_recording(path).topic("/a")] == list(range(i))
     # the index waited in a file without a name: nothing is left beside the recording
     assert sorted(p.name for p in tmp_path.iterdir()) == ["long.mcap"]
+
+
+def test_an_idle_gateway_sleeps(tmp_path: Path) -> None:
+    # Defect 13's second half: the idle gateway used about 12 % CPU (its stall monitor
+    # woke every 0.5 ms and its sample poll every 5 ms with no ALTER running). Counted,
+    # not timed: the event loop's wake-ups and the monitor's, on a gateway whose port
+    # (its own pty) no controller opens; a loaded host can only lower both.
+    import asyncio
+    import time
+
+    from gateway.config import build_config
+    from gateway.loop import Gateway
+    from valter.bus import free_port
+
+    config = build_config(
+        {
+            "port": f"pty://{tmp_path / 'idle.pty'}",
+            "listen": [f"tcp/127.0.0.1:{free_port()}"],
+            "duration_s": 1.2,
+            "correct": False,
+        }
+    )
+    gateway = Gateway(config)
+    marks: list[tuple[float, int, int]] = []
+
+    async def run() -> int:
+        loop = asyncio.get_running_loop()
+        selector = loop._selector  # type: ignore[attr-defined]
+        select, selects = selector.select, [0]
+
+        def counted(timeout=None):
+            selects[0] += 1
+            return select(timeout)
+
+        selector.select = counted
+
+        def mark() -> None:
+            marks.append((time.monotonic(), selects[0], gateway.stall.wakes))
+
+        loop.call_later(0.3, mark)  # once run() has started its timers (after warm-up)
+        loop.call_later(1.1, mark)  # before duration_s stops it
+        return await gateway.run()
+
+    assert asyncio.run(run()) == 0
+    (t0, s0, w0), (t1, s1, w1) = marks
+    per_s = (s1 - s0) / (t1 - t0)
+    # the 50 ms idle sample poll and the slack work it queues (about 40 a second; with
+    # the 5 ms poll of ALTER, 400)
+    assert per_s < 100, f"{per_s:.0f} event-loop wake-ups a second while idle"
+    assert w1 - w0 <= 2, f"the stall monitor woke {w1 - w0} times while idle"
