@@ -5,6 +5,7 @@ sessions, not a wall-clock memory figure (that is the soak's, docs/benchmarks.md
 from __future__ import annotations
 
 import gc
+import sys
 import tracemalloc
 from pathlib import Path
 
@@ -23,6 +24,19 @@ def _traced_growth(step, warm: int, more: int) -> int:
         step()
     gc.collect()
     return tracemalloc.get_traced_memory()[0] - before
+
+
+def _block_growth(step, warm: int, more: int) -> int:
+    """Memory blocks the Python allocator holds more of after ``more`` calls of ``step``
+    after ``warm`` (cheaper than tracing: no overhead on the calls)."""
+    for _ in range(warm):
+        step()
+    gc.collect()
+    before = sys.getallocatedblocks()
+    for _ in range(more):
+        step()
+    gc.collect()
+    return sys.getallocatedblocks() - before
 
 
 def test_a_recording_s_memory_does_not_grow_with_its_chunks(tmp_path: Path) -> None:
@@ -58,6 +72,54 @@ def test_a_recording_s_memory_does_not_grow_with_its_chunks(tmp_path: Path) -> N
     assert [m.data["i"] for m in read_recording(path).topic("/a")] == list(range(i))
     # the index waited in a file without a name: nothing is left beside the recording
     assert sorted(p.name for p in tmp_path.iterdir()) == ["long.mcap"]
+
+
+def test_the_gateway_s_books_do_not_grow_with_sessions_and_cycles(tmp_path: Path) -> None:
+    # Everything after a reply (accounting, deadline, watchdog, recording with the
+    # Foxglove cell) for many short ALTER sessions, a chunk closed every 3 cycles (the
+    # soak closed 4-6 a second at 28 ms): the Python heap's blocks settle.
+    from gateway.bookkeeping import Bookkeeping
+    from gateway.config import build_config
+    from gateway.correction import Measurement
+    from gateway.recorder import GatewayRecorder
+    from gateway.records import CycleRecord
+    from gateway.safety import SampleGate
+    from valter.protocol import AlterData, AlterMode, AlterStart, CycleRequest, Status
+    from valter.stall import StallMonitor
+
+    config = build_config({"record": str(tmp_path / "books.mcap"), "correct": False})
+    recorder = GatewayRecorder(config.record, config.to_dict())
+    books = Bookkeeping(config, StallMonitor(), SampleGate.from_config(config), recorder)
+    start = AlterStart(AlterMode.CUMULATIVE | AlterMode.WORLD, first_cycle=1)
+    cycles_per_session, session, t_ns = 30, 0, 10**12
+
+    def one_session() -> None:
+        nonlocal session, t_ns
+        session += 1
+        books.begin_session()
+        for cycle in range(1, cycles_per_session + 1):
+            status = Status.REPLY_MISSED if cycle % 17 == 0 else Status(0)
+            m = Measurement("valter/puma/sensor/ultrasound/ultrasound0", t_ns, cycle,
+                            20.0 + (cycle % 7) * 0.01, None, t_ns)  # fmt: skip
+            record = CycleRecord(
+                CycleRequest(cycle, status), t_ns, t_ns + 600_000 + cycle * 1_000, 400_000,
+                m, [0.0, -90.0, 90.0, 0.0, 45.0, float(cycle % 90)], AlterData(cycle & 0xFF),
+                None, (), start, 0.0135, session,
+            )  # fmt: skip
+            books.stats.controller.on_request(record.request)
+            books.consume(record, watch=True)
+            if cycle % 3 == 0:
+                recorder.recorder.flush()
+            t_ns += 28_000_000
+        books.end_session()
+
+    grown = _block_growth(one_session, warm=3, more=20)
+    books.close(books.summary())
+    assert books.stats.cycles == 23 * cycles_per_session
+    # 600 cycles, 200 chunks: 1822 blocks before the chunk index went to disk, 21 after
+    assert grown < 250, (
+        f"{grown} more memory blocks after 20 sessions of {cycles_per_session} cycles"
+    )
 
 
 def test_an_idle_gateway_sleeps(tmp_path: Path) -> None:

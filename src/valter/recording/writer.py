@@ -16,6 +16,9 @@ after every flush: :mod:`.tail`).
 Cost (docs/benchmarks.md, "MCAP recording"): a write() is some tens of microseconds,
 mostly JSON encoding; closing a chunk of 0.5 s of 1 kHz samples takes about 0.7 ms and
 holds the lock meanwhile, so a real-time loop should record after it has sent its reply.
+Memory does not grow with the recording: the open chunk is bounded by ``chunk_size`` and
+the chunk index, one record per chunk until :meth:`Recorder.close` writes the summary,
+waits in a temporary file (:mod:`.chunk_index`).
 """
 
 from __future__ import annotations
