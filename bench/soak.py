@@ -51,12 +51,22 @@ def rss_mb(pid: int) -> float | None:
     return None
 
 
-def growth_mb_per_h(times_s: list[float], values: list[float]) -> float | None:
-    """Least-squares slope of RSS over time after the first sample (start-up excluded)."""
-    if len(values) < 3:
+#: the second growth fit starts here (s): the allocator's pools, the libraries' pages and
+#: the stall monitor's ring (4096 gaps) are still filling in the first minutes
+SETTLED_S = 600.0
+
+
+def growth_mb_per_h(
+    times_s: list[float], values: list[float], after_s: float | None = None
+) -> float | None:
+    """Least-squares slope (MB/h) of RSS over time after the first sample (start-up
+    excluded) or, with ``after_s``, of the samples from ``after_s`` on; None with fewer
+    than three samples."""
+    keep = [i for i, t in enumerate(times_s) if (i > 0 if after_s is None else t >= after_s)]
+    if len(keep) < 3:
         return None
-    t = np.asarray(times_s[1:]) / 3600.0
-    return float(np.polyfit(t, np.asarray(values[1:]), 1)[0])
+    t = np.asarray([times_s[i] for i in keep]) / 3600.0
+    return float(np.polyfit(t, np.asarray([values[i] for i in keep]), 1)[0])
 
 
 def _cycles(text: str) -> int:
@@ -229,14 +239,18 @@ def report(run, samples: Samples, restarts, seconds, realtime: bool) -> str:
             + " | ".join(f"{np.percentile(lat, q):.3f} ms" for q in (50, 99, 99.9))
             + f" | {lat.max():.2f} ms | {max(in_window, default=float('nan')):.2f} |"
         )
-    lines += ["", "| process | RSS at 1 min | RSS at end | growth (MB/h, fit after 1 min) |",
-              "|---|---|---|---|"]  # fmt: skip
+    lines += ["", "| process | RSS at 1 min | RSS at end | growth (MB/h, fit after 1 min) "
+              f"| growth (MB/h, fit after {SETTLED_S / 60:.0f} min) |",
+              "|---|---|---|---|---|"]  # fmt: skip
     for name, values in samples.rss.items():
-        g = growth_mb_per_h(*samples.longest_run(name))
+        run_times, run_values = samples.longest_run(name)
+        g = growth_mb_per_h(run_times, run_values)
+        settled = growth_mb_per_h(run_times, run_values, SETTLED_S)
         first = values[1] if len(values) > 1 else values[0] if values else float("nan")
         lines.append(
             f"| {name} | {first:.1f} MB | {values[-1] if values else float('nan'):.1f} MB | "
-            f"{'-' if g is None else f'{g:+.2f}'} |"
+            f"{'-' if g is None else f'{g:+.2f}'} | "
+            f"{'-' if settled is None else f'{settled:+.2f}'} |"
         )
     return "\n".join(lines)
 
