@@ -1,6 +1,7 @@
-"""The gateway's memory does not grow with the length of a run (issue 11, defect 13: RSS
-+15.5 MB/h in the soak). Deterministic: the traced Python heap after many chunks or
-sessions, not a wall-clock memory figure (that is the soak's, docs/benchmarks.md)."""
+"""Issue 11, defect 13: the gateway's memory grew with the length of a run (RSS +15.5 MB/h
+in the soak) and the idle gateway used about 12 % CPU. Deterministic checks, not wall-clock
+figures (those are the soak's, docs/benchmarks.md): the Python heap after many chunks or
+sessions (traced bytes, or the allocator's block count), and wake-ups counted while idle."""
 
 from __future__ import annotations
 
