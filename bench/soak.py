@@ -51,18 +51,44 @@ def rss_mb(pid: int) -> float | None:
     return None
 
 
-def growth_mb_per_h(times_s: list[float], values: list[float]) -> float | None:
-    """Least-squares slope of RSS over time after the first sample (start-up excluded)."""
-    if len(values) < 3:
+#: the second growth fit starts here (s): the allocator's pools, the libraries' pages and
+#: the stall monitor's ring (4096 gaps) are still filling in the first minutes
+SETTLED_S = 600.0
+
+
+def growth_mb_per_h(
+    times_s: list[float], values: list[float], after_s: float | None = None
+) -> float | None:
+    """Least-squares slope (MB/h) of RSS over time after the first sample (start-up
+    excluded) or, with ``after_s``, of the samples from ``after_s`` on; None with fewer
+    than three samples."""
+    keep = [i for i, t in enumerate(times_s) if (i > 0 if after_s is None else t >= after_s)]
+    if len(keep) < 3:
         return None
-    t = np.asarray(times_s[1:]) / 3600.0
-    return float(np.polyfit(t, np.asarray(values[1:]), 1)[0])
+    t = np.asarray([times_s[i] for i in keep]) / 3600.0
+    return float(np.polyfit(t, np.asarray([values[i] for i in keep]), 1)[0])
+
+
+def _cycles(text: str) -> int:
+    try:
+        n = int(text)
+    except ValueError:
+        n = -1
+    if not 0 <= n <= 255:
+        raise argparse.ArgumentTypeError(f"{text!r}; allowed: an integer in 0..255")
+    return n
 
 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m bench.soak", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)  # fmt: skip
     p.add_argument("--doc", type=Path, help="replace the soak section of FILE (a .md)")
+    p.add_argument(
+        "--timeout-cycles", type=_cycles, metavar="N",
+        help="the emulator's --timeout-cycles (consecutive misses before REPLY_TIMEOUT, "
+        "0-255; default the emulator's): 255 keeps one ALTER session per pass on a loaded "
+        "machine, to compare long sessions with many short ones",
+    )  # fmt: skip
     args = p.parse_args(argv)
     try:
         seconds = float(os.environ.get("VALTER_SOAK_SECONDS", "3600"))
@@ -75,6 +101,8 @@ def main(argv: list[str] | None = None) -> int:
     passes = max(1, int(seconds / SCAN_S) + 1)
     rt = realtime_flags()
     emulator_rt = ("--realtime-priority", str(RT_PRIORITY + 10)) if rt else ()
+    if args.timeout_cycles is not None:
+        emulator_rt += ("--timeout-cycles", str(args.timeout_cycles))
     spec = LoopSpec(
         clock="wall", relay=False, rings=2, repeat=passes, timeout_s=seconds + 120,
         sensor_args=("--trigger", "rate", "--rate", "1000"),
@@ -211,14 +239,18 @@ def report(run, samples: Samples, restarts, seconds, realtime: bool) -> str:
             + " | ".join(f"{np.percentile(lat, q):.3f} ms" for q in (50, 99, 99.9))
             + f" | {lat.max():.2f} ms | {max(in_window, default=float('nan')):.2f} |"
         )
-    lines += ["", "| process | RSS at 1 min | RSS at end | growth (MB/h, fit after 1 min) |",
-              "|---|---|---|---|"]  # fmt: skip
+    lines += ["", "| process | RSS at 1 min | RSS at end | growth (MB/h, fit after 1 min) "
+              f"| growth (MB/h, fit after {SETTLED_S / 60:.0f} min) |",
+              "|---|---|---|---|---|"]  # fmt: skip
     for name, values in samples.rss.items():
-        g = growth_mb_per_h(*samples.longest_run(name))
+        run_times, run_values = samples.longest_run(name)
+        g = growth_mb_per_h(run_times, run_values)
+        settled = growth_mb_per_h(run_times, run_values, SETTLED_S)
         first = values[1] if len(values) > 1 else values[0] if values else float("nan")
         lines.append(
             f"| {name} | {first:.1f} MB | {values[-1] if values else float('nan'):.1f} MB | "
-            f"{'-' if g is None else f'{g:+.2f}'} |"
+            f"{'-' if g is None else f'{g:+.2f}'} | "
+            f"{'-' if settled is None else f'{settled:+.2f}'} |"
         )
     return "\n".join(lines)
 

@@ -16,6 +16,9 @@ after every flush: :mod:`.tail`).
 Cost (docs/benchmarks.md, "MCAP recording"): a write() is some tens of microseconds,
 mostly JSON encoding; closing a chunk of 0.5 s of 1 kHz samples takes about 0.7 ms and
 holds the lock meanwhile, so a real-time loop should record after it has sent its reply.
+Memory does not grow with the recording: the open chunk is bounded by ``chunk_size`` and
+the chunk index, one record per chunk until :meth:`Recorder.close` writes the summary,
+waits in a temporary file (:mod:`.chunk_index`).
 """
 
 from __future__ import annotations
@@ -28,6 +31,7 @@ from typing import Any
 
 from mcap.writer import CompressionType, IndexType, Writer
 
+from valter.recording.chunk_index import spill_chunk_index
 from valter.recording.tail import FooterTailFile
 from valter.schema import Record
 
@@ -70,6 +74,9 @@ class Recorder:
         self._writer = Writer(
             self._file, chunk_size=chunk_size, compression=kinds[compression], index_types=indexes
         )
+        # its chunk index (one record per chunk) waits on disk for the summary, not in
+        # memory: a recording of any length costs the same memory (.chunk_index)
+        self._chunk_index = spill_chunk_index(self._writer, self.path.parent)
         self._writer.start(profile=profile, library="valter")
         self._lock = threading.Lock()
         self._channels: dict[str, int] = {}
@@ -241,5 +248,6 @@ class Recorder:
             self._closed = True
             self._writer.finish()
             self._file.close()
+            self._chunk_index.close()
         if self._flusher is not None:
             self._flusher.join()
