@@ -150,6 +150,9 @@ def main(argv: list[str] | None = None) -> int:
     if not config.port:
         print("valter-gateway: no port; give --port PORT or `port` in --config", file=sys.stderr)
         return 2
+    from valter.allocator import limit_arenas
+
+    limit_arenas()  # before Zenoh's threads exist (valter.allocator)
     from gateway.loop import Gateway, zenoh_config
     from valter.bus import refusal_tap
     from valter.security.exposure import exposure_problem_of_config

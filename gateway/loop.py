@@ -43,6 +43,7 @@ from gateway.slack import SLICE_BUDGET_NS, GarbageCollection, Slack
 from gateway.timing_log import LoopTimes
 from gateway.transport import SerialTransport
 from valter import realtime
+from valter.allocator import PeriodicTrim
 from valter.protocol import CycleRequest
 
 #: how long the loop keeps running after a stop, so the controller's last messages are
@@ -98,7 +99,9 @@ class Gateway(Dispatch):
         self._started_mono = time.monotonic()
         self._max_age_ns = int(config.max_age_ms * 1e6)
         self._chunk_check = (self.recorder.flush_if_due,) if self.recorder else ()
-        self._periodic: tuple = ()  # status queries (once Zenoh is up) and the chunk check
+        self._trim = PeriodicTrim()
+        # status queries (once Zenoh is up), the chunk check, giving free memory back
+        self._periodic: tuple = ()
 
     # --- life cycle ------------------------------------------------------------------
     async def run(self) -> int:
@@ -124,7 +127,7 @@ class Gateway(Dispatch):
                 self._zenoh, cfg.robot, cfg.sources, status, self._started_mono,
                 self.intake.count_foreign,
             )  # fmt: skip
-            self._periodic = (self.books.telemetry.serve, *self._chunk_check)
+            self._periodic = (self.books.telemetry.serve, *self._chunk_check, self._trim)
             self._sample_tick()
             if cfg.duration_s:
                 loop.call_later(cfg.duration_s, self.request_stop, "duration reached")
@@ -308,6 +311,7 @@ class Gateway(Dispatch):
             replies_written=self.path.replies,
             samples_rejected_unrecorded=self.intake.unrecorded,
             **self.slack.summary(),
+            **self._trim.summary(),
         )
 
 
