@@ -68,6 +68,9 @@ STATUS_BURST = 10.0
 NOT_TAPPED = "the session has neither authentication nor access control"
 #: how long the gateway waits at its end for the routers' refusal counts (s)
 ROUTER_QUERY_S = 1.0
+#: how often the slack's bus work takes the refusal tap's latest counts (s): it notices a
+#: reader that ended within this, and the counts are never older
+TAP_POLL_S = 1.0
 
 
 @dataclass(frozen=True)
@@ -99,6 +102,7 @@ class Telemetry:
         self.robot = robot
         self._session = session
         self._routers: list[dict] = []
+        self._tap_due = 0.0
         self._status = status
         self._status_key = status_key(robot)
         self._started_mono = started_mono
@@ -153,9 +157,14 @@ class Telemetry:
         return out
 
     def serve(self) -> None:
-        """The slack's bus work: answer the status queries, hand on the foreign samples."""
+        """The slack's bus work: answer the status queries, hand on the foreign samples,
+        take the refusal tap's latest counts every :data:`TAP_POLL_S`."""
         self.answer_queries()
         self._count_foreign(self.foreign())
+        now = time.monotonic()
+        if now >= self._tap_due and (tap := refusal_tap.current()) is not None:
+            self._tap_due = now + TAP_POLL_S
+            tap.poll()
 
     def publish(self, state: CycleState) -> None:
         self._publisher.put(state.encode())

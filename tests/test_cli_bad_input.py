@@ -133,6 +133,15 @@ def rows() -> list[Row]:
         Row((*VALTER, "demo", "--tilt-deg", "inf"), 2),
         Row((*VALTER, "demo", "--seed", "-1"), 2),
         Row((*VALTER, "demo", "--rings", "x"), 2),
+        # valter cscan: a threshold or gate that would give a clean "no flaws", an
+        # unbounded --planted file; refused before the recording is read
+        Row((*VALTER, "cscan", f"{t}/x.mcap", "--threshold", "nan"), 2),
+        Row((*VALTER, "cscan", f"{t}/x.mcap", "--threshold", "-1"), 2),
+        Row((*VALTER, "cscan", f"{t}/x.mcap", "--threshold", "5"), 2),
+        Row((*VALTER, "cscan", f"{t}/x.mcap", "--gate-front", "-1"), 2),
+        Row((*VALTER, "cscan", f"{t}/x.mcap", "--gate-back", "inf"), 2),
+        Row((*VALTER, "cscan", f"{t}/garbage.bin", "--planted", "/dev/zero"), 2),
+        Row((*VALTER, "cscan", f"{t}/garbage.bin", "--planted", f"{t}/garbage.bin"), 2),
     ]
     return table
 

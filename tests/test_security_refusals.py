@@ -74,8 +74,28 @@ def test_tls_and_usrpwd_refusals_are_named() -> None:
             "bad_certificate": {"tls: invalid peer certificate: UnknownIssuer": 1},
             "bad_credentials": {"usrpwd: wrong password": 1},
         },
+        # a line out of tracing's layout: another Zenoh's, or something else on fd 1
+        "unrecognised_lines": 1,
+        "unrecognised_example": "not a Zenoh line",
     }
     assert len(others) == 2 and others[1] == "not a Zenoh line"
+
+
+def test_a_reworded_refusal_is_counted_as_unrecognised_not_as_nothing() -> None:
+    """Another Zenoh may word its refusals otherwise (docs/security.md, Limits): a line of
+    the refusal targets that matches no known form is counted, with an example, so the
+    summary does not read as "nothing was refused"."""
+    counter = RefusalCounter()
+    counter.feed([
+        line("7a4b on CertCommonName(operator) is not authorized to Put (ingress) on "
+             "valter/demo/sensor/ultrasound/u0", "zenoh::net::routing::interceptor::"
+             "access_control", "TRACE"),
+        line("Gossip is disabled: cannot de-duplicate data", "zenoh::net::routing::hat::peer",
+             " WARN"),
+    ])  # fmt: skip
+    snap = counter.snapshot()
+    assert snap["refused"] == {} and snap["unrecognised_lines"] == 1
+    assert "is not authorized" in snap["unrecognised_example"]
 
 
 def test_acl_denials_count_messages_not_precomputed_verdicts() -> None:
@@ -291,3 +311,46 @@ def test_the_status_query_shows_zenohs_refusals(monkeypatch) -> None:
     assert answers and answers[0]["counters"] == {
         "rejected_unsigned": 2, "zenoh_refused_acl_denied": 3
     }  # fmt: skip
+
+
+def test_a_reader_whose_parent_does_not_poll_never_waits_and_sends_whole_lines() -> None:
+    """refusal_tap's snapshots (its docstring): a snapshot that finds the pipe full is
+    dropped, never waited for, a line already begun is finished first, and the final one
+    is written whole: the parent, reading late, gets only complete JSON lines and the last
+    counts."""
+    import os
+    import threading
+
+    from valter.bus.refusal_tap import _Snapshots
+
+    r, w = os.pipe()
+    with os.fdopen(w, "w") as out:
+        sink = _Snapshots(out)
+
+        def offer_many() -> None:  # far more than a pipe holds: it would block if it waited
+            for i in range(20000):
+                sink.offer(json.dumps({"n": i, "pad": "x" * 300}) + "\n")
+
+        offering = threading.Thread(target=offer_many, daemon=True)
+        offering.start()
+        offering.join(10)
+        assert not offering.is_alive(), "the reader waited for its parent"
+        got: list[bytes] = []
+        reader = threading.Thread(target=lambda: got.append(_read_all(r)))
+        reader.start()
+        sink.offer(json.dumps({"n": "final"}) + "\n", final=True)
+    reader.join(10)
+    lines = got[0].decode().splitlines()
+    numbers = [json.loads(line)["n"] for line in lines]  # every line whole JSON
+    assert numbers[-1] == "final" and 0 < len(numbers) < 20000
+    assert numbers[:-1] == sorted(numbers[:-1])
+
+
+def _read_all(fd: int) -> bytes:
+    import os
+
+    data = b""
+    while chunk := os.read(fd, 65536):
+        data += chunk
+    os.close(fd)
+    return data

@@ -76,6 +76,7 @@ _FIELDS = {
 _ACL = "zenoh::net::routing::interceptor::access_control"
 _TLS = "zenoh_link_tls::unicast"
 _ACCEPT = "zenoh_transport::unicast::establishment::accept"
+_TARGETS = (_ACL, _TLS, _ACCEPT)
 
 
 class RefusalCounter:
@@ -88,6 +89,10 @@ class RefusalCounter:
         self.counts = dict.fromkeys(REASONS, 0)
         self.details: dict[str, dict[str, int]] = {}
         self.lines = 0
+        #: lines of the three targets above (or not in tracing's layout) that match no
+        #: known form: another Zenoh's wording, so the counts may be short (the first kept)
+        self.unrecognised = 0
+        self.unrecognised_example = ""
         self._caching: dict[str, str] = {}  # thread -> key whose verdicts are precomputed
         self._last: dict[str, tuple[tuple[str, str, str], int]] = {}  # thread -> verdict, run
         self._names: dict[str, str] = {}  # zid -> certificate common name or user
@@ -99,9 +104,14 @@ class RefusalCounter:
         for line in lines:
             self.lines += 1
             match = _LINE.match(line)
-            if match is None or not self._take(match["level"], match["tid"], match["target"],
-                                               match["text"]):  # fmt: skip
-                others.append(line)
+            if match is not None and self._take(
+                match["level"], match["tid"], match["target"], match["text"]
+            ):
+                continue
+            others.append(line)
+            if match is None or match["target"] in _TARGETS:
+                self.unrecognised += 1
+                self.unrecognised_example = self.unrecognised_example or line[:300]
         return others
 
     def _take(self, level: str, tid: str, target: str, text: str) -> bool:
@@ -205,7 +215,11 @@ class RefusalCounter:
     def snapshot(self) -> dict:
         """``{"refused": {reason: n}, "detail": {reason: {text: n}}}``, with only the
         reasons that occurred."""
-        return {
+        out = {
             "refused": {k: v for k, v in self.counts.items() if v},
             "detail": {k: dict(v) for k, v in self.details.items() if any(v.values())},
         }
+        if self.unrecognised:
+            out["unrecognised_lines"] = self.unrecognised
+            out["unrecognised_example"] = self.unrecognised_example
+        return out

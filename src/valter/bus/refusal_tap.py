@@ -175,6 +175,9 @@ class RefusalTap:
         }  # fmt: skip
         if latest.get("lost_lines"):
             out["lost_lines"] = latest["lost_lines"]  # skipped in a flood: a lower bound
+        for key in ("unrecognised_lines", "unrecognised_example"):  # another Zenoh's words
+            if latest.get(key):
+                out[key] = latest[key]
         if self.lost and not self.closed:
             out["lost"] = True
         return out
@@ -234,7 +237,7 @@ def read_counts(
     it when all of it is read, write the counts to ``out`` (standard output) when they
     changed (at most every :data:`SNAPSHOT_S`), until ``lifeline`` (standard input)
     ends; ``pass_on`` writes the other lines to standard error."""
-    out = out or sys.stdout
+    sink = _Snapshots(out or sys.stdout)
     counter = RefusalCounter(subjects)
     offset, pending, read_bytes, skipped_bytes = 0, b"", 0, 0
     sent, due = "", 0.0
@@ -263,24 +266,70 @@ def read_counts(
         if now >= due or ending:
             per_line = read_bytes / counter.lines if counter.lines else 250.0
             lost = round(skipped_bytes / per_line)
-            sent, due = _send(counter, sent, lost, out), now + SNAPSHOT_S
+            sent, due = _send(counter, sent, lost, sink, final=ending), now + SNAPSHOT_S
         if ending:
             return
 
 
-def _send(counter: RefusalCounter, sent: str, lost_lines: int, out) -> str:
-    """Write the counts if they changed since ``sent``; the text written last."""
+def _send(counter: RefusalCounter, sent: str, lost_lines: int, sink, final: bool) -> str:
+    """Offer the counts to ``sink`` if they changed since ``sent``; the text offered last."""
     snapshot = {**counter.snapshot(), "lines": counter.lines}
     if lost_lines:
         snapshot["lost_lines"] = lost_lines
     text = json.dumps(snapshot)
-    if text != sent:
-        out.write(text + "\n")
-        out.flush()
+    if text != sent or final:
+        sink.offer(text + "\n", final)
     return text
 
 
+class _Snapshots:
+    """The reader's standard output, a pipe the parent reads only when it polls: a snapshot
+    that finds the pipe full is dropped (each carries the whole counts, so the next one
+    brings them up to date), never waited for, so the reader keeps reading Zenoh's log
+    and the log file stays bounded; a line already begun is finished first. The final
+    snapshot is written blocking: the parent reads it in :meth:`RefusalTap.close`."""
+
+    def __init__(self, out) -> None:
+        out.flush()
+        self._out = out
+        try:
+            self._fd: int | None = out.fileno()
+        except (AttributeError, OSError, ValueError):  # an in-memory stream: never full
+            self._fd = None
+        else:
+            os.set_blocking(self._fd, False)
+        self._partial = b""
+
+    def offer(self, line: str, final: bool = False) -> None:
+        if self._fd is None:
+            self._out.write(line)
+            return
+        if final:
+            os.set_blocking(self._fd, True)
+        if self._partial:
+            self._partial = self._write(self._partial)
+            if self._partial and not final:
+                return
+        data = line.encode()
+        rest = self._write(data)
+        self._partial = b"" if rest == data and not final else rest
+
+    def _write(self, data: bytes) -> bytes:
+        """What of ``data`` the pipe did not take."""
+        while data:
+            try:
+                n = os.write(self._fd, data)
+            except BlockingIOError:
+                return data
+            data = data[n:]
+        return data
+
+
 if __name__ == "__main__":
-    signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent stops; stdin's end stops us
+    # the parent stops; stdin's end stops us: a SIGINT or SIGTERM sent to the parent's
+    # process group (valter.children stops a child that way) must not end the count before
+    # the parent takes its final counts
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)
     with contextlib.suppress(BrokenPipeError):
         read_counts(int(sys.argv[1]), json.loads(sys.argv[2]), sys.argv[3:] == ["--pass-on"])

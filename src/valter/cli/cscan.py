@@ -48,6 +48,8 @@ from typing import Any
 import numpy as np
 
 ANGLE_STEP_DEG = 1.0
+#: the longest gate offset accepted (us): 10 us is a 30 mm steel wall's round trip
+GATE_MAX_US = 10.0
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -155,6 +157,8 @@ def cscan(args: argparse.Namespace) -> dict[str, Any]:
     if args.gate_back is None:
         args.gate_back = 1.0 if rod else 0.3
     if rod:
+        if args.planted is not None:
+            raise ValueError("--planted is for a mesh part's raster; this recording is the rod's")
         return _rod(args, points, beams, scans, fronts, nominal)
     return _raster(args, points, beams, scans, fronts, nominal)
 
@@ -186,7 +190,7 @@ def _raster(args, points, beams, scans, fronts, nominal) -> dict[str, Any]:
         "flaws": flaws,
     }
     if args.planted is not None:
-        result["comparison"] = cr.compare(_planted(args.planted), flaws)
+        result["comparison"] = cr.compare(args.planted_flaws, flaws)
     (out / "flaws.json").write_text(json.dumps(result, indent=2) + "\n")
     edges = np.append(grid["along_mm"], grid["along_mm"][-1] + cr.ALONG_STEP_MM)
     marks = [(f["along_mm"], float(np.mean(f["lines"]))) for f in flaws]
@@ -198,15 +202,22 @@ def _raster(args, points, beams, scans, fronts, nominal) -> dict[str, Any]:
 
 def _planted(file: Path) -> list[dict[str, Any]]:
     """The planted flaws of a ``<part>.flaws.json`` (checked as a workpiece's are)."""
+    from valter.argv import read_text_file
     from valter.flaws import mesh_flaw_from_dict
 
     try:
-        data = json.loads(file.read_text())
-    except (OSError, ValueError) as exc:
+        data = json.loads(read_text_file(file))
+    except ValueError as exc:
         raise ValueError(f"--planted {file}: cannot read its JSON ({exc})") from None
     if not isinstance(data, dict) or not isinstance(data.get("flaws"), list):
         raise ValueError(f'--planted {file}: allowed: {{"flaws": [...]}}')
-    return [mesh_flaw_from_dict(f).to_dict() for f in data["flaws"]]
+    flaws = []
+    for i, f in enumerate(data["flaws"]):
+        try:
+            flaws.append(mesh_flaw_from_dict(f).to_dict())
+        except ValueError as exc:
+            raise ValueError(f"--planted {file}: flaw {i}: {exc}") from None
+    return flaws
 
 
 def _rod(args, points, beams, scans, fronts, nominal) -> dict[str, Any]:
@@ -317,9 +328,29 @@ def _plot(out: Path, edges, rows, amp, depth, marks, labels: tuple[str, str]) ->
         plt.close(fig)
 
 
-def run(args: argparse.Namespace) -> int:
+def usage_problem(args: argparse.Namespace) -> str | None:
+    """What is wrong with the arguments themselves (exit 2, before any work), or None: an
+    empty or inverted gate, or a threshold no echo can pass, would give a clean "no flaws"
+    inspection result."""
+    if not (math.isfinite(args.threshold) and 0.0 < args.threshold <= 1.0):
+        return f"--threshold {args.threshold}; allowed: 0 < threshold <= 1 (of the front echo)"
+    for flag, value in (("--gate-front", args.gate_front), ("--gate-back", args.gate_back)):
+        if value is not None and not (math.isfinite(value) and 0.0 <= value <= GATE_MAX_US):
+            return f"{flag} {value}; allowed: 0 <= {flag[2:]} <= {GATE_MAX_US:g} us"
     if not args.recording.exists():
-        print(f"valter cscan: {args.recording}: no such file", file=sys.stderr)
+        return f"{args.recording}: no such file"
+    if args.planted is not None:
+        try:
+            args.planted_flaws = _planted(args.planted)
+        except ValueError as exc:
+            return str(exc)
+    return None
+
+
+def run(args: argparse.Namespace) -> int:
+    problem = usage_problem(args)
+    if problem is not None:
+        print(f"valter cscan: {problem}", file=sys.stderr)
         return 2
     try:
         result = cscan(args)

@@ -179,11 +179,21 @@ def _planted_flaws(model: Path) -> list | None:
     file = flaws_file(model)
     if not file.is_file():
         return None
+    from valter.argv import read_text_file
+
     try:
-        data = json.loads(file.read_text())
-        return [mesh_flaw_from_dict(f) for f in data["flaws"]]
-    except (OSError, ValueError, KeyError, TypeError) as exc:
-        raise ValueError(f'{file}: not a flaws file ({exc}); allowed: {{"flaws": [...]}}') from None
+        data = json.loads(read_text_file(file))
+    except ValueError as exc:
+        raise ValueError(f"{file}: cannot read its JSON ({exc})") from None
+    if not isinstance(data, dict) or not isinstance(data.get("flaws"), list):
+        raise ValueError(f'{file}: not a flaws file; allowed: {{"flaws": [...]}}')
+    flaws = []
+    for i, f in enumerate(data["flaws"]):
+        try:
+            flaws.append(mesh_flaw_from_dict(f))
+        except ValueError as exc:
+            raise ValueError(f"{file}: flaw {i}: {exc}") from None
+    return flaws
 
 
 def _rod_scan(args: argparse.Namespace):

@@ -195,7 +195,11 @@ def run(args: argparse.Namespace) -> int:
             else "none",
         }  # fmt: skip
         print(json.dumps(ready), flush=True)
-        stop.wait()
+        # the tap's counts taken every second: its reader's end is noticed (Zenoh's log
+        # then goes to /dev/null, valter.bus.refusal_tap) without waiting for a query
+        while not stop.wait(1.0):
+            if tap is not None:
+                tap.poll()
     finally:
         if queryable is not None:
             queryable.undeclare()
