@@ -112,10 +112,15 @@ def test_the_parts_add_up_to_the_window():
 
 
 def test_misses_by_cause():
-    # 3 ms late, 4 ms of stall from 5 ms before the boundary on: the host stalled
-    stalled = [(T0 - 24 * MS, T0 - 20 * MS)]
-    a = attribute(window(0.5, late_ms=3.0), stalled, [], BYTE_9600, host(-5, 0.1, 0.3))
-    assert a.miss_cause == "host_stall" and a.cause is None  # a fast first byte
+    # 3 ms late, a 4 ms stall before the request's last byte was on the line: it does not
+    # explain the host's miss (the host could not have started), the largest part does
+    before = [(T0 - 24 * MS, T0 - 20 * MS)]
+    a = attribute(window(0.5, late_ms=3.0), before, [], BYTE_9600, host(-5, 0.1, 0.3))
+    assert a.miss_cause not in (None, "host_stall") and a.cause is None  # fast first byte
+    # 3 ms late with 4 ms of stall after the reply was written, while it crossed: host
+    after = [(T0 + 5 * MS, T0 + 9 * MS)]
+    a = attribute(window(0.5, late_ms=3.0), after, [], BYTE_9600, host(-5, 0.1, 0.3))
+    assert a.miss_cause == "host_stall"
     # the controller's own request 3 ms later than planned
     a = attribute(window(0.5, late_ms=3.0, request_late_ms=3.0), [], [], BYTE_9600)
     assert a.miss_cause == "controller_late"
@@ -124,8 +129,21 @@ def test_misses_by_cause():
     assert a.miss_cause == "gateway_reply" and a.cause == "gateway_reply"
     # no reply at all
     assert attribute(window(None), [], [], BYTE_9600).miss_cause == "no_reply"
+    # a missing reply: a 4 ms stall of the 30 ms to the due time left the host 26 ms to
+    # answer in, so it does not explain it; a stall of all but 0.5 ms of them does
     gap = [(T0 + 5 * MS, T0 + 9 * MS)]
-    assert attribute(window(None), gap, [], BYTE_9600).miss_cause == "host_stall"
+    assert attribute(window(None), gap, [], BYTE_9600).miss_cause == "no_reply"
+    whole = [(T0 + 0.5 * MS, T0 + 31 * MS)]
+    assert attribute(window(None), whole, [], BYTE_9600).miss_cause == "host_stall"
+
+
+def test_a_stall_while_the_gateway_ran_never_excuses_it():
+    """The reviewer's case: the loop busy for 1 ms, then reading and replying inside a
+    stall of another CPU; the gateway made progress, so the time is its own."""
+    busy = HostTimes(T0 + 1.0 * MS, T0 + 1.05 * MS, T0 + 1.15 * MS, "flush_if_due")
+    stall = [(T0 + 0.95 * MS, T0 + 1.2 * MS)]
+    a = attribute(window(1.2), stall, [], BYTE_9600, busy)
+    assert a.cause == "gateway_busy"
 
 
 def test_overlap_counts_each_instant_once():

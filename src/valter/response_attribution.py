@@ -21,11 +21,17 @@ Without host times (a third-party host) the parts are ``frame_ahead`` and ``host
 rest). A response longer than ``limit_s`` (1 ms: issue 9's aim), and every miss, gets
 one cause, the first that applies:
 
-1. ``host_stall``: the stall monitors (:mod:`valter.stall`, every CPU) were stalled for at
-   least the response's excess over the limit within the window: without the stall it
-   would have been in time. For a miss, stalled time within [boundary - 5 ms, reply's last
-   byte] at least its lateness (a missing reply: any stall from the request to the due
-   time).
+1. ``host_stall``: the stall monitors (:mod:`valter.stall`, every CPU) were stalled, in
+   the parts of the window where the host was waiting to run, for at least the response's
+   excess over the limit: without the stall it would have been in time. Where the host
+   was waiting to run: with host times, only while it was to wake and read the request
+   (``gateway_wake``) and after its reply was written (``frame_ahead``,
+   ``controller_read``); a stall while its loop was running (``gateway_busy``,
+   ``gateway_reply``) never excuses it (it made progress: the time is its own). Without
+   host times, the whole window. For a miss, the same stalled time up to the reply's last
+   byte at least its lateness; for a missing reply, stalled time from the request to the
+   due time that left the host less than the limit to answer in. Limit: the spans are the
+   union over all CPUs, so a stall of a CPU the host was not on still counts.
 2. ``controller_late`` (misses only): the controller sent its request more than
    :data:`REQUEST_SLACK_S` after it planned to.
 3. otherwise the largest part of the window (for a missing reply: ``no_reply``).
@@ -47,8 +53,6 @@ import numpy as np
 LIMIT_S = 0.001
 #: the controller's own request later than this (s): a miss is "controller_late"
 REQUEST_SLACK_S = 0.002
-#: how far before the boundary a stall still counts for a miss (s)
-MISS_LOOKBACK_S = 0.005
 #: two frames are back to back on the line when the second's first byte is stamped
 #: within this (s) of one byte time after the first's last byte
 CHAIN_TOLERANCE_S = 1e-6
@@ -177,6 +181,17 @@ def parts_of(w: Window, host: HostTimes | None, ahead_s: float) -> dict[str, flo
     }
 
 
+def waiting_stalled(stalls: Spans, w: Window, host: HostTimes | None, end: float) -> float:
+    """Stalled time (s) from the request's last byte to ``end`` in the parts where the host
+    was waiting to run (module docstring, cause 1)."""
+    if host is None:
+        return stalls.overlap(w.request_last, end)
+    wake_from = max(w.request_last, host.idle)
+    wake = stalls.overlap(wake_from, host.read) if host.read > wake_from else 0.0
+    after = max(host.written, w.request_last)
+    return wake + (stalls.overlap(after, end) if end > after else 0.0)
+
+
 def attribute(
     w: Window,
     stalls: Spans | Sequence[tuple[float, float]],
@@ -197,7 +212,7 @@ def attribute(
         stalled = stalls.overlap(w.request_last, w.due)
         cause = (
             "host_stall"
-            if stalled > 0
+            if stalled >= (w.due - w.request_last) - limit_s
             else "controller_late"
             if w.request_late_s > REQUEST_SLACK_S
             else "no_reply"
@@ -211,11 +226,12 @@ def attribute(
     largest = max(parts, key=parts.__getitem__)
     cause = miss_cause = None
     if response > limit_s:
-        cause = "host_stall" if stalled >= response - limit_s else largest
+        excused = waiting_stalled(stalls, w, host, w.reply_first)
+        cause = "host_stall" if excused >= response - limit_s else largest
     if w.miss:
         assert w.reply_last is not None
         late = w.reply_last - w.due
-        if stalls.overlap(w.boundary - MISS_LOOKBACK_S, w.reply_last) >= late:
+        if waiting_stalled(stalls, w, host, w.reply_last) >= late:
             miss_cause = "host_stall"
         elif w.request_late_s > REQUEST_SLACK_S:
             miss_cause = "controller_late"
