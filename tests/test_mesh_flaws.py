@@ -152,3 +152,23 @@ def test_the_raster_grid_is_line_index_by_distance_along_the_line() -> None:
     result = cr.compare(planted, [*found, {**flaw, "point_mm": [90.0, 48.0, 0.0]}])
     assert (result["found"], result["missed"], result["false"]) == (1, 1, 1)
     assert result["flaws"][0]["depth_error_mm"] == pytest.approx(0.0)
+
+
+def test_a_flaw_on_a_face_the_scan_does_not_inspect_is_refused(parts) -> None:
+    """docs/sensing.md 1.4: ``point_mm`` is a point of the scanned surface. A flaw given on
+    the panel's far side lies 1 mm from a surface, but no beam of a scan of the top face
+    meets its disc: planted with the scan's faces, it is refused, named."""
+    from valter.flaws import mesh_flaw_from_dict
+
+    panel = panel_with(parts)
+    top = np.flatnonzero(panel.mesh.face_normals[:, 2] > 0.5)  # the faces a raster inspects
+    under = panel.mesh.triangles_center[np.flatnonzero(panel.mesh.face_normals[:, 2] < -0.5)[0]]
+    flaw = mesh_flaw_from_dict({"type": "flat_bottom_hole", "point_mm": under.tolist(),
+                                "diameter_mm": 2.0, "depth_mm": 1.0})  # fmt: skip
+    with pytest.raises(ValueError, match="does not inspect"):
+        panel.with_flaws([flaw], scanned=top)
+    point = [0.0, -40.0, PANEL_TOP_AT_ORIGIN_MM]
+    on_top = mesh_flaw_from_dict(
+        {"type": "flat_bottom_hole", "point_mm": point, "diameter_mm": 6.0, "depth_mm": 1.5}
+    )
+    assert len(panel.with_flaws([on_top], scanned=top).discs) == 1

@@ -88,9 +88,9 @@ def _run(args: argparse.Namespace) -> int:
     out: Path = args.out
     (out / "register").mkdir(parents=True, exist_ok=True)
     rod = str(args.model) == "cylinder"
+    planted = None if rod else _planted_flaws(args.model)  # its form, before planning
     part, plan, region = _rod_scan(args) if rod else _mesh_scan(args)
-    planted = None if rod else _planted_flaws(args.model)
-    flawed = part if planted is None else part.with_flaws(planted)
+    flawed = part if planted is None else part.with_flaws(planted, scanned=region)
     true = flawed.displaced(args.true_offset, args.true_tilt)
     reg = argparse.Namespace(**vars(args), part=str(args.model))
     probe_path, probed_region = register.probing_path(part, reg)

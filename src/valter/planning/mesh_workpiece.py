@@ -17,14 +17,14 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import trimesh
 
-from valter.flaws import ON_SURFACE_MM, MeshFlatBottomHole, mesh_flaw_from_dict
+from valter.flaws import MeshFlatBottomHole, mesh_flaw_from_dict
+from valter.planning.flaw_placement import PlacedDisc, place_disc
 from valter.workpiece import Hit, tilt_rotation
 
 MODEL_SUFFIXES = (".stl", ".obj", ".ply")
@@ -63,20 +63,6 @@ def read_mesh(path: str | Path) -> trimesh.Trimesh:
     if len(mesh.faces) == 0:
         raise ModelError(f"{path}: every triangle of the model is degenerate")
     return mesh
-
-
-@dataclass(frozen=True)
-class PlacedDisc:
-    """A planted flaw's reflector in WORLD: centre (mm), the outward unit normal of the
-    surface above it (the disc is normal to it), radius (mm)."""
-
-    centre_mm: np.ndarray
-    normal: np.ndarray
-    radius_mm: float
-
-    def moved(self, rotation: np.ndarray, translation_mm: np.ndarray) -> PlacedDisc:
-        return PlacedDisc(rotation @ self.centre_mm + translation_mm, rotation @ self.normal,
-                          self.radius_mm)  # fmt: skip
 
 
 class MeshWorkpiece:
@@ -233,53 +219,29 @@ class MeshWorkpiece:
         return _homogeneous(np.asarray(moved["rotation"]), moved["translation_mm"]) @ placed
 
     def with_flaws(
-        self, flaws: Sequence[MeshFlatBottomHole], sound_speed_m_s: float | None = None
+        self,
+        flaws: Sequence[MeshFlatBottomHole],
+        sound_speed_m_s: float | None = None,
+        scanned: Sequence[int] | None = None,
     ) -> MeshWorkpiece:
         """This part with ``flaws`` (the model's frame) planted, each checked: its point
         within :data:`~valter.flaws.ON_SURFACE_MM` of the surface (not in a hole, not
-        outside the part), its depth less than the part's thickness there, its disc wholly
+        outside the part) and, given the ``scanned`` faces (a raster's selection: a mask
+        over the faces or their indices), on one
+        of them (not on the far side, a bore or a side wall, where no beam of the scan
+        meets its disc), its depth less than the part's thickness there, its disc wholly
         under the surface (not over a hole or an edge). ValueError names the flaw."""
         speed = self.sound_speed_m_s if sound_speed_m_s is None else sound_speed_m_s
         to_world = self.world_from_model()
-        discs = [self._disc(f, to_world) for f in flaws]
+        faces = None
+        if scanned is not None:  # a raster's selection: a mask over the faces, or indices
+            chosen = np.asarray(scanned)
+            faces = set((np.flatnonzero(chosen) if chosen.dtype == bool else chosen).tolist())
+        discs = [place_disc(self, f, to_world, faces) for f in flaws]
         return MeshWorkpiece(
             self.mesh, file=self.file, sha256=self.sha256, pose=self.pose, flaws=flaws,
             discs=discs, sound_speed_m_s=speed,
         )  # fmt: skip
-
-    def _disc(self, flaw: MeshFlatBottomHole, to_world: np.ndarray) -> PlacedDisc:
-        point = to_world[:3, :3] @ np.asarray(flaw.point_mm) + to_world[:3, 3]
-        nearest, gap, triangle = trimesh.proximity.closest_point(self.mesh, point[None])
-        if gap[0] > ON_SURFACE_MM:
-            raise ValueError(
-                f"flaw point_mm {list(flaw.point_mm)} is {gap[0]:.1f} mm from the part's "
-                f"surface; allowed: within {ON_SURFACE_MM:g} mm of it (not in a hole, not "
-                "outside the part)"
-            )
-        top, normal = nearest[0], np.array(self.mesh.face_normals[int(triangle[0])])
-        thickness = self.exit_distance(top, -normal)
-        if not flaw.depth_mm < thickness:
-            raise ValueError(
-                f"flaw depth_mm {flaw.depth_mm:g} at point_mm {list(flaw.point_mm)}: allowed "
-                f"0 < depth < {thickness:.2f} mm, the part's thickness there"
-            )
-        radius = 0.5 * flaw.diameter_mm
-        e1 = np.cross(normal, (1.0, 0.0, 0.0) if abs(normal[0]) < 0.9 else (0.0, 1.0, 0.0))
-        e1 /= np.linalg.norm(e1)
-        e2 = np.cross(normal, e1)
-        angles = np.linspace(0.0, 2 * math.pi, 12, endpoint=False)
-        rim = top + radius * (np.cos(angles)[:, None] * e1 + np.sin(angles)[:, None] * e2)
-        lift = 5.0
-        distance, _, faces = self.intersect_many(rim + lift * normal, np.tile(-normal, (12, 1)))
-        facing = self.mesh.face_normals[np.maximum(faces, 0)] @ normal
-        bad = (faces < 0) | (np.abs(distance - lift) > ON_SURFACE_MM) | (facing < 0.9)
-        if bad.any():
-            raise ValueError(
-                f"flaw at point_mm {list(flaw.point_mm)}: its {flaw.diameter_mm:g} mm disc "
-                "runs off the surface (over a hole or an edge); allowed: a disc wholly under "
-                "the surface"
-            )
-        return PlacedDisc(top - flaw.depth_mm * normal, normal, radius)
 
     def exit_distance(self, point_mm: np.ndarray, direction: np.ndarray) -> float:
         """Path length (mm) from ``point_mm`` (on the surface, or inside) along the unit
