@@ -22,6 +22,11 @@ Every option is also a TOML key of --config (same name with underscores); flags 
 the file; unknown keys and bad values are refused naming the key, the value and what is
 allowed.
 
+Zenoh's refusals: when its Zenoh config authenticates or has access control, the gateway
+points descriptor 1 (Zenoh's log) at an in-memory file that a child process
+(python -m valter.bus.refusal_tap) counts; the gateway's own output (--json-summary) still
+goes to standard output. docs/security.md, "What Zenoh refused".
+
 Exit codes: 0 clean stop (SIGINT/SIGTERM end ALTER and flush the recording; --sessions or
 --duration-s reached) or, with --replay, every recorded reply reproduced; 1 runtime
 failure or, with --replay, a reply that differs; 2 bad usage or configuration.
@@ -46,7 +51,8 @@ def build_parser() -> argparse.ArgumentParser:
         "--json-summary",
         action="store_true",
         help="print one JSON line at exit: cycles, misses by class, latency percentiles, "
-        "standoff error statistics",
+        "standoff error statistics, samples refused by reason, and zenoh_refused: what "
+        "Zenoh's own authentication and access control refused (docs/security.md)",
     )
     parser.add_argument(
         "--log-level",

@@ -251,7 +251,8 @@ class BusOptions:
         PATH,
         "write one JSON line per reply to PATH with the loop's own times (monotonic ns: end "
         "of the loop's last callback before the read, request read, reply written), for "
-        "attributing the controller-observed response time (valter.response_attribution)",
+        "attributing the controller-observed response time (valter.response_attribution); "
+        "for bounded runs: it grows ~130 bytes a reply (17 MB/h at 28 ms cycles)",
         default="",
         metavar="PATH",
     )
