@@ -15,6 +15,7 @@ from pathlib import Path
 import pytest
 import zenoh
 
+from tests.test_children import alive
 from valter.bus import peer_config
 from valter.bus.refusal_log import MAX_DETAILS, RefusalCounter
 from valter.security import Deployment, init_keystore
@@ -228,14 +229,6 @@ def test_the_tap_counts_a_refused_handshake_and_keeps_stdout(deployment: Deploym
     while alive(reader) and time.monotonic() < deadline:
         time.sleep(0.05)
     assert not alive(reader)
-
-
-def alive(pid: int) -> bool:
-    try:
-        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
-    except OSError:
-        return False
-    return state != "Z"
 
 
 FULL = textwrap.dedent("""

@@ -33,6 +33,7 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -200,3 +201,26 @@ def flaw_from_dict(data: Mapping[str, Any]) -> Flaw:
         _interval("angle_deg", data["angle_deg"]),
         _finite("depth_mm", data["depth_mm"]),
     )
+
+
+def load_flaws_file(file: Path) -> list[MeshFlatBottomHole]:
+    """The flaws of a ``<part>.flaws.json`` (``{"flaws": [...]}``, as ``valter plan parts``
+    writes them), each checked by :func:`mesh_flaw_from_dict`; read bounded
+    (:func:`valter.argv.read_text_file`). ValueError names the file and the flaw's index."""
+    import json
+
+    from valter.argv import read_text_file
+
+    try:
+        data = json.loads(read_text_file(file))
+    except ValueError as exc:
+        raise ValueError(f"{file}: cannot read its JSON ({exc})") from None
+    if not isinstance(data, dict) or not isinstance(data.get("flaws"), list):
+        raise ValueError(f'{file}: not a flaws file; allowed: {{"flaws": [...]}}')
+    flaws = []
+    for i, f in enumerate(data["flaws"]):
+        try:
+            flaws.append(mesh_flaw_from_dict(f))
+        except ValueError as exc:
+            raise ValueError(f"{file}: flaw {i}: {exc}") from None
+    return flaws

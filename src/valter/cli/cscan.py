@@ -202,22 +202,12 @@ def _raster(args, points, beams, scans, fronts, nominal) -> dict[str, Any]:
 
 def _planted(file: Path) -> list[dict[str, Any]]:
     """The planted flaws of a ``<part>.flaws.json`` (checked as a workpiece's are)."""
-    from valter.argv import read_text_file
-    from valter.flaws import mesh_flaw_from_dict
+    from valter.flaws import load_flaws_file
 
     try:
-        data = json.loads(read_text_file(file))
+        return [f.to_dict() for f in load_flaws_file(file)]
     except ValueError as exc:
-        raise ValueError(f"--planted {file}: cannot read its JSON ({exc})") from None
-    if not isinstance(data, dict) or not isinstance(data.get("flaws"), list):
-        raise ValueError(f'--planted {file}: allowed: {{"flaws": [...]}}')
-    flaws = []
-    for i, f in enumerate(data["flaws"]):
-        try:
-            flaws.append(mesh_flaw_from_dict(f).to_dict())
-        except ValueError as exc:
-            raise ValueError(f"--planted {file}: flaw {i}: {exc}") from None
-    return flaws
+        raise ValueError(f"--planted {exc}") from None
 
 
 def _rod(args, points, beams, scans, fronts, nominal) -> dict[str, Any]:

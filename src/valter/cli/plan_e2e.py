@@ -173,27 +173,11 @@ def on_true_part(found: list[dict], registered, true) -> list[dict]:
 
 def _planted_flaws(model: Path) -> list | None:
     """The planted flaws of ``<model>.flaws.json``, or None without that file."""
-    from valter.flaws import mesh_flaw_from_dict
+    from valter.flaws import load_flaws_file
     from valter.planning.parts import flaws_file
 
     file = flaws_file(model)
-    if not file.is_file():
-        return None
-    from valter.argv import read_text_file
-
-    try:
-        data = json.loads(read_text_file(file))
-    except ValueError as exc:
-        raise ValueError(f"{file}: cannot read its JSON ({exc})") from None
-    if not isinstance(data, dict) or not isinstance(data.get("flaws"), list):
-        raise ValueError(f'{file}: not a flaws file; allowed: {{"flaws": [...]}}')
-    flaws = []
-    for i, f in enumerate(data["flaws"]):
-        try:
-            flaws.append(mesh_flaw_from_dict(f))
-        except ValueError as exc:
-            raise ValueError(f"{file}: flaw {i}: {exc}") from None
-    return flaws
+    return load_flaws_file(file) if file.is_file() else None
 
 
 def _rod_scan(args: argparse.Namespace):
