@@ -90,7 +90,7 @@ def _run(args: argparse.Namespace) -> int:
     rod = str(args.model) == "cylinder"
     planted = None if rod else _planted_flaws(args.model)  # its form, before planning
     part, plan, region = _rod_scan(args) if rod else _mesh_scan(args)
-    flawed = part if planted is None else part.with_flaws(planted, scanned=region)
+    flawed = part if planted is None else _plant(part, planted, region, args.model)
     true = flawed.displaced(args.true_offset, args.true_tilt)
     reg = argparse.Namespace(**vars(args), part=str(args.model))
     probe_path, probed_region = register.probing_path(part, reg)
@@ -169,6 +169,17 @@ def on_true_part(found: list[dict], registered, true) -> list[dict]:
     return [{**f, "point_mm": [round(float(v), 2) for v in
                                move[:3, :3] @ np.asarray(f["point_mm"]) + move[:3, 3]]}
             for f in found]  # fmt: skip
+
+
+def _plant(part, planted: list, region, model: Path):
+    """``part`` with the ``planted`` flaws of ``<model>.flaws.json``, on the raster's
+    inspected faces ``region``; ValueError names the file."""
+    from valter.planning.parts import flaws_file
+
+    try:
+        return part.with_flaws(planted, scanned=region)
+    except ValueError as exc:
+        raise ValueError(f"{flaws_file(model)}: {exc}") from None
 
 
 def _planted_flaws(model: Path) -> list | None:
