@@ -7,15 +7,25 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import Protocol
 
 import numpy as np
 import trimesh
 
 from valter.flaws import ON_SURFACE_MM, MeshFlatBottomHole
 
-if TYPE_CHECKING:
-    from valter.planning.mesh_workpiece import MeshWorkpiece
+
+class Part(Protocol):
+    """What a flaw's placement asks of its part (a :class:`MeshWorkpiece`): its mesh in
+    WORLD (mm), where a ray leaves the solid and where rays first meet it."""
+
+    mesh: trimesh.Trimesh
+
+    def exit_distance(self, point_mm: np.ndarray, direction: np.ndarray) -> float: ...
+
+    def intersect_many(
+        self, origins_mm: np.ndarray, directions: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]: ...
 
 
 @dataclass(frozen=True)
@@ -33,7 +43,7 @@ class PlacedDisc:
 
 
 def place_disc(
-    part: MeshWorkpiece, flaw: MeshFlatBottomHole, to_world: np.ndarray, scanned: set[int] | None
+    part: Part, flaw: MeshFlatBottomHole, to_world: np.ndarray, scanned: set[int] | None
 ) -> PlacedDisc:
     """The disc of ``flaw`` (the model's frame; ``to_world`` the part's 4x4 placement, mm)
     under ``part``'s surface, checked as :meth:`MeshWorkpiece.with_flaws` says; ValueError
