@@ -6,8 +6,13 @@ a monitor that merely wakes a little late (timer slack, a GIL hand-over) makes g
 above the period; a vCPU taken away by the hypervisor makes gaps of milliseconds. The
 threshold belongs between the two populations.
 
-``python -m bench.stall_gaps [--seconds S] [--priority P]`` prints one JSON object: per
-CPU, the wake-ups, the count of gaps in each bin (ms) and the worst gap.
+``python -m bench.stall_gaps [--seconds S] [--priority P] [--switch-interval-ms I]``
+prints one JSON object: per CPU, the wake-ups, the count of gaps in each bin (ms) and the
+worst gap. The GIL switch interval decides how late a monitor's wake-up can be merely for
+waiting on the other monitor's GIL: 0.1 ms (the default) shows the timer-slack population;
+0.5 ms is the interval of the processes that use the monitors (the conformance suite,
+bench_controller_view), where the monitor keeps only gaps above 1.0 ms (the interval plus
+the period), so the bins below are empty by construction.
 """
 
 from __future__ import annotations
@@ -25,17 +30,22 @@ from valter.stall import CpuStallMonitors
 EDGES_MS = (0.7, 1.0, 1.5, 2.0, 3.0, 5.0, 10.0, 50.0)
 
 
-def gaps(seconds: float, priority: int) -> dict:
+def gaps(seconds: float, priority: int, switch_interval_s: float = 0.0001) -> dict:
     """Run the monitors for ``seconds``; per CPU: wakes, gaps per bin, worst (ms)."""
     old = sys.getswitchinterval()
-    sys.setswitchinterval(0.0001)  # the lowest threshold the monitor accepts is then 0.6 ms
+    sys.setswitchinterval(switch_interval_s)
+    # the lowest threshold the monitor accepts: above the interval plus its 0.5 ms period
+    threshold_s = max(EDGES_MS[0] / 1e3, switch_interval_s + 0.0005 + 1e-5)
     try:
-        monitors = CpuStallMonitors(threshold_s=EDGES_MS[0] / 1e3, priority=priority)
+        monitors = CpuStallMonitors(threshold_s=threshold_s, priority=priority)
         with monitors:
             time.sleep(seconds)
     finally:
         sys.setswitchinterval(old)
-    out: dict = {"seconds": seconds, "period_ms": 0.5, "scheduling": monitors.scheduling}
+    out: dict = {
+        "seconds": seconds, "period_ms": 0.5, "switch_interval_ms": switch_interval_s * 1e3,
+        "kept_from_ms": round(threshold_s * 1e3, 3), "scheduling": monitors.scheduling,
+    }  # fmt: skip
     for m in monitors.monitors:
         bins = dict.fromkeys([f"{a:g}-{b:g}" for a, b in itertools.pairwise(EDGES_MS)], 0)
         bins[f">{EDGES_MS[-1]:g}"] = 0
@@ -61,8 +71,14 @@ def main(argv: list[str] | None = None) -> int:
         help="SCHED_FIFO priority of the monitors (0: normal; default 52 as root, one above "
         "the controller of bench_controller_view)",
     )
+    p.add_argument(
+        "--switch-interval-ms", type=float, default=0.1,
+        help="the GIL switch interval during the run (ms; default 0.1; 0.5 as in use)",
+    )  # fmt: skip
     args = p.parse_args(argv)
-    print(json.dumps(gaps(args.seconds, args.priority)))
+    if not 0.01 <= args.switch_interval_ms <= 5.0:
+        p.error(f"--switch-interval-ms {args.switch_interval_ms}; allowed: 0.01..5 ms")
+    print(json.dumps(gaps(args.seconds, args.priority, args.switch_interval_ms / 1e3)))
     return 0
 
 
