@@ -160,17 +160,20 @@ class StallMonitor:
         self.stop()
 
     def _place(self) -> None:
-        """Pin and prioritise the calling (monitor) thread as asked; never raises."""
+        """Pin and prioritise the calling (monitor) thread as asked (valter.realtime.apply,
+        each part on its own, so a refused CPU still leaves the priority); never raises."""
+        from valter import realtime
+
         done = []
         if self.cpu is not None:
             try:
-                os.sched_setaffinity(0, {self.cpu})
+                realtime.apply(0, (self.cpu,))
                 done.append(f"CPU {self.cpu}")
             except OSError as exc:
-                done.append(f"CPU {self.cpu} refused ({exc.strerror})")
+                done.append(f"CPU {self.cpu} refused ({exc.strerror or exc})")
         if self.priority > 0:
             try:
-                os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(self.priority))
+                realtime.apply(self.priority, ())
                 done.append(f"SCHED_FIFO {self.priority}")
             except OSError:
                 done.append("normal scheduler (SCHED_FIFO refused)")
