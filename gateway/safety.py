@@ -145,24 +145,18 @@ class SampleGate:
             self.reject(source, "unknown_source", f"payload names {sample.robot}/{sample.id}")
             return None
         if not sample.echo:
-            self.reject(source, "no_echo", "no surface echo")
-            self._refused(sample, "no_echo")
-            return None
+            return self._refuse(source, sample, "no_echo", "no surface echo")
         assert sample.standoff_mm is not None
         tilt = getattr(sample, "tilt_deg", None)  # measured only by a slope-measuring probe
         if not self.min_standoff_mm <= sample.standoff_mm <= self.max_standoff_mm:
-            self.reject(
-                source,
-                "out_of_range",
+            return self._refuse(
+                source, sample, "out_of_range",
                 f"standoff {sample.standoff_mm} mm; allowed [{self.min_standoff_mm}, "
                 f"{self.max_standoff_mm}]",
-            )
-            self._refused(sample, "out_of_range")
-            return None
+            )  # fmt: skip
         if tilt is not None and max(abs(t) for t in tilt) > self.max_tilt_deg:
-            self.reject(source, "out_of_range", f"tilt {tilt} deg; allowed +-{self.max_tilt_deg}")
-            self._refused(sample, "out_of_range")
-            return None
+            detail = f"tilt {tilt} deg; allowed +-{self.max_tilt_deg}"
+            return self._refuse(source, sample, "out_of_range", detail)
         ahead_ns = sample.mono_ns - message.received_mono_ns
         if ahead_ns > FUTURE_TOLERANCE_NS:
             self.reject(source, "future", f"mono_ns {ahead_ns / 1e6:.1f} ms ahead of the receiver")
@@ -210,7 +204,12 @@ class SampleGate:
         for, the probe has spoken for that cycle."""
         return self._refused_by_cycle.get(cycle & 0xFFFF)
 
-    def _refused(self, sample: UltrasoundEcho | UltrasoundSample, reason: str) -> None:
+    def _refuse(
+        self, source: str, sample: UltrasoundEcho | UltrasoundSample, reason: str, detail: str
+    ) -> None:
+        """:meth:`reject` a well-formed sample the probe sent for its cycle, remembering
+        the cycle's refusal (:meth:`refused_for`); None, the sample's verdict."""
+        self.reject(source, reason, detail)
         if sample.cycle is not None:
             self._refused_by_cycle[sample.cycle & 0xFFFF] = reason
             if len(self._refused_by_cycle) > 256:
