@@ -212,8 +212,7 @@ def _planted(file: Path) -> list[dict[str, Any]]:
 
 def _rod(args, points, beams, scans, fronts, nominal) -> dict[str, Any]:
     """The rod's C-scan over its unrolled surface."""
-    from scipy import ndimage
-
+    from valter.cli.cscan_raster import cell_values, flaw_regions, strongest_per_cell
     from valter.estimation import CylinderModel, fit_cylinder
 
     fit = fit_cylinder(CylinderModel(nominal), points, 0.2)
@@ -225,20 +224,14 @@ def _rod(args, points, beams, scans, fronts, nominal) -> dict[str, Any]:
     height, angle = part.surface_coords(points)
     rings = _rings(height)
     columns = np.arange(-180.0, 180.0, ANGLE_STEP_DEG)
-    shape = (len(rings), len(columns))
-    amp, depth, back = (np.full(shape, math.nan) for _ in range(3))
     row = np.abs(height[:, None] - rings[None, :]).argmin(axis=1)
     col = np.clip(((angle + 180.0) // ANGLE_STEP_DEG).astype(int), 0, len(columns) - 1)
-    for r, c, a, d, w in zip(row, col, peak, delay, wall, strict=True):
-        if math.isnan(amp[r, c]) or a > amp[r, c]:
-            amp[r, c], depth[r, c], back[r, c] = a, d * c_mm_us / 2.0, w
-    found = amp > args.threshold  # NaN (not measured) compares False
-    # cells the probe skipped between two of its samples do not split a flaw
-    bridged = ndimage.binary_closing(found, structure=np.ones((1, 5))) | found
-    labels, count = ndimage.label(bridged, structure=[[0, 1, 0], [1, 1, 1], [0, 1, 0]])
+    best = strongest_per_cell(row, col, peak, (len(rings), len(columns)))
+    amp, back = cell_values(peak, best), cell_values(wall, best)
+    depth = cell_values(delay, best) * c_mm_us / 2.0
     flaws = [
-        _flaw(np.nonzero((labels == k) & found), rings, columns, amp, depth, part.radius_mm)
-        for k in range(1, count + 1)
+        _flaw(cells, rings, columns, amp, depth, part.radius_mm)
+        for cells in flaw_regions(amp, args.threshold)
     ]
     out = args.out or args.recording.parent
     out.mkdir(parents=True, exist_ok=True)

@@ -10,7 +10,8 @@ the steps between consecutive samples (normal to ``v``), the index direction
 ``w = v x u``. A line is a cluster of samples' ``w`` (over :data:`LINE_GAP_MM` apart): the
 runs of one pass split by a hole stay one line.
 
-A flaw is found as on the rod: a connected set of cells whose gated amplitude exceeds the
+A flaw is found as on the rod (the two grids share :func:`strongest_per_cell` and
+:func:`flaw_regions`): a connected set of cells whose gated amplitude exceeds the
 threshold. Its position is mapped back to the part: the amplitude-weighted mean of its
 cells' surface points, in the model's frame (mm), beside its line(s) and its distance
 along the line. :func:`compare` sets found flaws against planted ones (evaluation only:
@@ -88,27 +89,51 @@ def raster_map(points, beams, peak, delay, wall, c_mm_us: float) -> dict[str, An
     start = float(along.min())
     columns = start + ALONG_STEP_MM * np.arange(int((along.max() - start) // ALONG_STEP_MM) + 1)
     col = ((along - start) // ALONG_STEP_MM).astype(int)
-    shape = (len(centres), len(columns))
-    amp, depth, back = (np.full(shape, math.nan) for _ in range(3))
-    where = np.full((*shape, 3), math.nan)
-    for i, (r, c) in enumerate(zip(line, col, strict=True)):
-        if math.isnan(amp[r, c]) or peak[i] > amp[r, c]:
-            amp[r, c], depth[r, c], back[r, c] = peak[i], delay[i] * c_mm_us / 2.0, wall[i]
-            where[r, c] = points[i]
+    best = strongest_per_cell(line, col, peak, (len(centres), len(columns)))
+    amp, back, where = cell_values(peak, best), cell_values(wall, best), cell_values(points, best)
+    depth = cell_values(delay, best) * c_mm_us / 2.0
     return {"amplitude": amp, "depth_mm": depth, "backwall": back, "point_mm": where,
             "line_w_mm": centres, "along_mm": columns - start, "axes": (v, u, w)}  # fmt: skip
 
 
-def find_flaws(grid: dict[str, Any], threshold: float) -> list[dict[str, Any]]:
-    """Connected cells over ``threshold`` (as on the rod: gaps of a few cells along a line
-    bridged) and each flaw's figures."""
+def strongest_per_cell(
+    rows: np.ndarray, cols: np.ndarray, peak: np.ndarray, shape: tuple[int, int]
+) -> np.ndarray:
+    """Per cell of a C-scan grid of ``shape``, the index of the sample (at ``rows``,
+    ``cols``) whose gated ``peak`` is the highest, the cell's first sample unless a later
+    one is higher (or the first's is NaN); -1 where no sample fell."""
+    best = np.full(shape, -1, dtype=int)
+    for i, (r, c) in enumerate(zip(rows, cols, strict=True)):
+        j = best[r, c]
+        if j < 0 or math.isnan(peak[j]) or peak[i] > peak[j]:
+            best[r, c] = i
+    return best
+
+
+def cell_values(values: np.ndarray, best: np.ndarray) -> np.ndarray:
+    """``values`` (one per sample, scalars or rows) of each cell's chosen sample
+    (:func:`strongest_per_cell`), NaN where the cell has none."""
+    values = np.asarray(values, dtype=float)
+    out = values[np.maximum(best, 0)]
+    out[best < 0] = math.nan
+    return out
+
+
+def flaw_regions(amp: np.ndarray, threshold: float) -> list[tuple[np.ndarray, np.ndarray]]:
+    """The cells (rows, columns) of each flaw: connected cells over ``threshold``, cells
+    the probe skipped between two of its samples along a row (up to 4) bridged so they do
+    not split a flaw; only the cells over the threshold are returned."""
     from scipy import ndimage
 
-    amp = grid["amplitude"]
     found = amp > threshold  # NaN (not measured) compares False
     bridged = ndimage.binary_closing(found, structure=np.ones((1, 5))) | found
     labels, count = ndimage.label(bridged, structure=[[0, 1, 0], [1, 1, 1], [0, 1, 0]])
-    return [_flaw(np.nonzero((labels == k) & found), grid) for k in range(1, count + 1)]
+    return [np.nonzero((labels == k) & found) for k in range(1, count + 1)]
+
+
+def find_flaws(grid: dict[str, Any], threshold: float) -> list[dict[str, Any]]:
+    """Connected cells over ``threshold`` (:func:`flaw_regions`) and each flaw's figures."""
+    return [_flaw(cells, grid) for cells in flaw_regions(grid["amplitude"], threshold)]
 
 
 def _flaw(cells, grid: dict[str, Any]) -> dict[str, Any]:
