@@ -95,8 +95,10 @@ class LoopTimes:
         return cls(log, AFTER_REPLY_IDLE_S if realtime_priority > 0 else 0.0, slack)
 
     def done(self, name: str) -> None:
-        """A callback named ``name`` ends: the loop is free."""
-        self.idle_ns, self.idle_after = time.monotonic_ns(), name
+        """A callback named ``name`` ends: the loop is free (noted for the log only: without
+        one, nothing reads it, and the reply path's read ends here too)."""
+        if self.log is not None:
+            self.idle_ns, self.idle_after = time.monotonic_ns(), name
 
     def timed(self, name: str, callback: Callable[[], None]) -> None:
         """Run ``callback`` (a timer's), then note the loop free after ``name``."""
@@ -121,6 +123,9 @@ class LoopTimes:
 
     def run(self, slack, work: Callable[[], None]) -> None:
         """Run ``work`` (``slack``'s next item), then note the loop free after it."""
+        if self.log is None:
+            work()
+            return
         name = slack.next_name() or "slack"
         try:
             work()
