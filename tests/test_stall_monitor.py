@@ -17,7 +17,8 @@ from valter.stall import CpuStallMonitors, Stall, StallMonitor
 CHILD = """
 import json, sys, time
 from valter.stall import StallMonitor
-with StallMonitor(threshold_s=0.02) as m:
+cpu = int(sys.argv[2]) if len(sys.argv) > 2 else None
+with StallMonitor(threshold_s=0.02, cpu=cpu) as m:
     print("ready", flush=True)
     time.sleep(float(sys.argv[1]))
 print(json.dumps({"stalls": [[s.start_ns, s.end_ns] for s in m.stalls()], "wakes": m.wakes}))
@@ -63,13 +64,15 @@ def test_a_c_call_holding_the_gil_is_a_stall() -> None:
 
 def test_quiet_run_reports_only_stalls_the_whole_host_saw() -> None:
     """Without a forced gap, every stall the monitor reports must also be seen by an
-    independent monitor in another process: only a host-wide pause (this VM pauses a few
-    times every 10 s) may show, never one made up by the monitor itself."""
+    independent monitor in another process on the same CPU: only the host's stall of that
+    CPU (this VM pauses a few times every 10 s, and takes one vCPU away at times) may
+    show, never one made up by the monitor itself."""
+    cpu = min(os.sched_getaffinity(0))
     witness = subprocess.Popen(
-        [sys.executable, "-c", CHILD, "2.0"], stdout=subprocess.PIPE, text=True
+        [sys.executable, "-c", CHILD, "2.0", str(cpu)], stdout=subprocess.PIPE, text=True
     )
     assert witness.stdout is not None and witness.stdout.readline().strip() == "ready"
-    with StallMonitor() as monitor:
+    with StallMonitor(cpu=cpu) as monitor:
         time.sleep(1.5)
     out, _ = witness.communicate(timeout=20)
     seen_by_witness = [Stall(a, b) for a, b in json.loads(out)["stalls"]]
