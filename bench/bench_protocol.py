@@ -5,7 +5,7 @@ from __future__ import annotations
 import time
 
 from valter.protocol.ddcmp import DataFrame, Framer
-from valter.protocol.link import Link
+from valter.protocol.link import Link, link_up
 from valter.protocol.messages import AlterData, CycleRequest, Status, decode
 
 TITLE = "Protocol codec (valter.protocol)"
@@ -45,11 +45,7 @@ def run(quick: bool) -> str:
         Framer().feed(stream)
 
     a, b = Link(ack_delay=0.0), Link(ack_delay=0.0)
-    a.start(0.0)
-    b.start(0.0)
-    for _ in range(3):
-        b.receive(a.data_to_send(), 0.0)
-        a.receive(b.data_to_send(), 0.0)
+    link_up(a, b)
     payload_req, payload_rep = request.encode(), reply.encode()
 
     def link_cycle() -> None:

@@ -18,6 +18,7 @@ from valter.protocol.link import (
     MessageReceived,
     RepTimeout,
     Retransmitting,
+    link_up,
 )
 
 
@@ -185,13 +186,8 @@ def test_peer_restart_is_reported_and_link_comes_back() -> None:
 
 
 def test_rep_answered_with_nak_when_numbers_disagree() -> None:
-    link = Link(ack_delay=0.0)
-    peer = Link(ack_delay=0.0)
-    link.start(0.0)
-    peer.start(0.0)
-    for _ in range(4):
-        peer.receive(link.data_to_send(), 0.0)
-        link.receive(peer.data_to_send(), 0.0)
+    link, peer = Link(ack_delay=0.0), Link(ack_delay=0.0)
+    link_up(link, peer)
     rep5 = ControlFrame(ControlType.REP, num=5).encode()
     link.receive(rep5, 0.0)
     reply = Framer().feed(link.data_to_send())

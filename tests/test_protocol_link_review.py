@@ -6,7 +6,7 @@ from __future__ import annotations
 
 from tests.test_protocol_link import Line
 from valter.protocol.ddcmp import DataFrame, Framer, NakReason, nak
-from valter.protocol.link import Link, LinkUp, Retransmitting
+from valter.protocol.link import Link, LinkUp, Retransmitting, link_up
 
 
 def test_a_nak_with_an_out_of_range_resp_still_retransmits() -> None:
@@ -24,12 +24,7 @@ def test_a_nak_with_an_out_of_range_resp_still_retransmits() -> None:
 
 def test_a_new_line_starts_in_sync_whatever_the_old_one_left() -> None:
     host, controller = Link(), Link()
-    host.start(0.0)
-    controller.start(0.0)
-    for _ in range(3):
-        controller.receive(host.data_to_send(), 0.0)
-        host.receive(controller.data_to_send(), 0.0)
-    assert host.running
+    link_up(host, controller)
     half = DataFrame(num=1, resp=0, data=b"x" * 40).encode()[:20]
     host.receive(half, 0.0)  # the old line died in the middle of a frame
     host.start(1.0, new_line=True)  # the port was reopened

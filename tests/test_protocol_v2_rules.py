@@ -24,6 +24,7 @@ from valter.protocol import (
     LocationReport,
     MessageReceived,
     decode,
+    link_up,
 )
 from valter.protocol.crc import crc16
 from valter.protocol.ddcmp import DLE, DataFrame
@@ -32,12 +33,7 @@ from valter.protocol.messages import PROTOCOL_VERSION
 
 def linked() -> tuple[Link, Link]:
     a, b = Link(ack_delay=0.01), Link(ack_delay=0.01)
-    a.start(0.0)
-    b.start(0.0)
-    for _ in range(3):
-        b.receive(a.data_to_send(), 0.0)
-        a.receive(b.data_to_send(), 0.0)
-    assert a.running and b.running
+    link_up(a, b)
     return a, b
 
 

@@ -32,6 +32,7 @@ from valter.protocol.link import (
     MessageReceived,
     RepTimeout,
     Retransmitting,
+    link_up,
 )
 from valter.protocol.messages import (
     PROTOCOL_VERSION,
@@ -105,4 +106,5 @@ __all__ = [
     "crc16",
     "decode",
     "encode",
+    "link_up",
 ]

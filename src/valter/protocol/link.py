@@ -61,6 +61,7 @@ __all__ = [
     "MessageReceived",
     "RepTimeout",
     "Retransmitting",
+    "link_up",
 ]
 
 
@@ -225,3 +226,17 @@ class Link(LinkTransmitter):
             else:
                 self._emit(nak(self._r, NakReason.REP_RESPONSE).encode(), now)
                 self.counters.naks_sent += 1
+
+
+def link_up(a: Link, b: Link, now: float = 0.0) -> None:
+    """Start ``a`` and ``b`` at ``now`` (s) and hand each one's bytes to the other, in
+    memory, until both run: STRT, STACK and ACK take three exchanges (LNK-2..4). For the
+    link's tests and benchmarks, with no line between the two ends. LinkError if either
+    is not running after them."""
+    a.start(now)
+    b.start(now)
+    for _ in range(3):
+        b.receive(a.data_to_send(), now)
+        a.receive(b.data_to_send(), now)
+    if not (a.running and b.running):
+        raise LinkError(f"start-up in memory left the links {a.state.name} and {b.state.name}")
