@@ -20,7 +20,7 @@ from pathlib import Path
 from typing import Any
 
 from gateway.options import REPEATED, BusOptions, CorrectionOptions, LimitOptions, LineOptions
-from valter.argv import add_record_flags, read_text_file
+from valter.argv import add_record_flags, parse_text, read_text_file
 from valter.schema import Record, SchemaError, fields_of
 
 
@@ -107,15 +107,9 @@ def load_toml(path: str | Path) -> dict[str, Any]:
     """The mapping of a TOML config file; ConfigError names the file and the problem
     (unreadable, larger than 1 MiB, not UTF-8, not TOML, nested too deeply)."""
     try:
-        text = read_text_file(path)
+        return parse_text(read_text_file(path), path, tomllib.loads, "TOML", "arrays or tables")
     except ValueError as exc:
         raise ConfigError(str(exc)) from None
-    try:
-        return tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"{path}: not valid TOML ({exc})") from None
-    except RecursionError:  # tomllib parses nested arrays and tables recursively
-        raise ConfigError(f"{path}: arrays or tables nested too deeply") from None
 
 
 def options_markdown() -> str:

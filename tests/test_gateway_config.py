@@ -44,6 +44,7 @@ def test_defaults_are_valid_and_complete():
         ({"realtime_priority": 100}, ["realtime_priority = 100", "[0, 99]"]),
         ({"cpus": [0, -1]}, ["cpus = [0, -1]", "CPU numbers, each integer in [0, 4095]"]),
         ({"stall_threshold_ms": 1.0}, ["stall_threshold_ms = 1.0", "[1.5, 1000]"]),
+        ({"workpiece": "[" * 50_000}, ["workpiece = '[[", "nested too deeply"]),  # was a traceback
     ],
 )
 def test_bad_values_name_key_value_and_allowed(values, words):

@@ -252,6 +252,7 @@ def _metres(t_mm: np.ndarray) -> np.ndarray:
         (["--dropout", "1.5"], "dropout is 1.5"),
         (["--sound-speed", "0"], "sound_speed_m_s is 0"),
         (["--workpiece", "{bad"], "not valid JSON"),
+        (["--workpiece", "[" * 50_000], "--workpiece: objects or arrays nested too deeply"),
         (["--workpiece", "@/dev/zero"], "workpiece file /dev/zero: larger than"),
         (["--rate", "0"], "--rate 0"),
         (["--id", "a/b"], "not a valid key chunk"),

@@ -5,7 +5,7 @@ checked by the same rule (range, unit, finiteness) as the TOML key or payload fi
 sets, and its ``--help`` says what is allowed; :func:`add_record_flags` does it for every
 field of a :class:`~valter.schema.Record`; :func:`join_negative_vectors` lets a vector
 with a negative first component follow its flag; :func:`read_text_file` reads a file named
-on a command line, bounded.
+on a command line, bounded, and :func:`parse_text` parses what it read.
 """
 
 from __future__ import annotations
@@ -15,12 +15,14 @@ import dataclasses
 import re
 from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
 from valter.schema import Bool, Enum, FieldPlan, Kind, List, fields_of
 
 #: Longest configuration file read, in bytes (valter's are a few KB).
 MAX_FILE_BYTES = 1_048_576
+
+T = TypeVar("T")
 
 _NEGATIVE_VECTOR = re.compile(r"^-[0-9.][0-9.eE+-]*(,[0-9.eE+-]*)+$")
 
@@ -147,3 +149,23 @@ def read_text_file(path: str | Path, max_bytes: int = MAX_FILE_BYTES) -> str:
         return data.decode("utf-8")
     except UnicodeDecodeError as exc:
         raise ValueError(f"{path}: not UTF-8 text (byte {exc.start})") from None
+
+
+def parse_text(
+    text: str,
+    source: str | Path,
+    loads: Callable[[str], T],
+    syntax: str,
+    nests: str = "objects or arrays",
+) -> T:
+    """``loads(text)``, the text of ``source`` (a file, or the flag that gave it inline) in
+    ``syntax`` (``"JSON"``, ``"JSON5"``, ``"TOML"``). ValueError naming ``source`` if it is
+    not valid ``syntax``, or if its ``nests`` are nested deeper than the parser recurses
+    (json, json5 and tomllib parse nesting recursively: a few thousand ``[`` raise
+    RecursionError)."""
+    try:
+        return loads(text)
+    except ValueError as exc:
+        raise ValueError(f"{source}: not valid {syntax} ({exc})") from None
+    except RecursionError:
+        raise ValueError(f"{source}: {nests} nested too deeply") from None

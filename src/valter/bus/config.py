@@ -18,7 +18,7 @@ from typing import TYPE_CHECKING
 
 import json5
 
-from valter.argv import add_field, read_text_file
+from valter.argv import add_field, parse_text, read_text_file
 from valter.schema import Text
 
 if TYPE_CHECKING:
@@ -85,14 +85,9 @@ def config_from_file(path: str | Path) -> zenoh.Config:
     path = Path(path)
     try:
         text = read_text_file(path)
+        parsed = parse_text(text, path, json5.loads, "JSON5")
     except ValueError as exc:
         raise ValueError(f"zenoh config {exc}") from None
-    try:
-        parsed = json5.loads(text)
-    except ValueError as exc:
-        raise ValueError(f"zenoh config {path}: not valid JSON5 ({exc})") from None
-    except RecursionError:  # json5 parses nested objects and arrays recursively
-        raise ValueError(f"zenoh config {path}: objects or arrays nested too deeply") from None
     if not isinstance(parsed, dict):
         raise ValueError(
             f"zenoh config {path}: top level is {type(parsed).__name__}; allowed: object"

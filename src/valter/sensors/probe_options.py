@@ -12,7 +12,7 @@ import json
 import math
 from typing import Any
 
-from valter.argv import read_text_file
+from valter.argv import parse_text, read_text_file
 from valter.sensors.ascan import AScanModel
 from valter.sensors.probe_model import MODELS, ProbeModel
 from valter.workpiece import Workpiece, workpiece_from_dict
@@ -73,10 +73,7 @@ def load_workpiece(text: str | None) -> Workpiece:
             text = read_text_file(source)
         except ValueError as exc:
             raise ValueError(f"workpiece file {exc}") from None
-    try:
-        data = json.loads(text)
-    except ValueError as exc:
-        raise ValueError(f"{source}: not valid JSON ({exc})") from None
+    data = parse_text(text, source, json.loads, "JSON")
     if isinstance(data, dict) and data.get("type") == "mesh":  # a CAD part (docs/planning.md)
         from valter.planning.mesh_workpiece import MeshWorkpiece, ModelError
 
