@@ -12,6 +12,7 @@ import subprocess
 import sys
 import time
 import tty
+from collections.abc import Callable
 from pathlib import Path
 
 import pytest
@@ -44,7 +45,7 @@ from valter.protocol import (
     MessageReceived,
     decode,
 )
-from valter.recording import read_recording
+from valter.recording import Recorder, Recording, read_recording
 
 REPORT, Q = program_pose(5)
 
@@ -198,6 +199,27 @@ def gateway_and_sensor(rig, *extra: str) -> tuple[subprocess.Popen, Sensor]:
     return gateway, sensor
 
 
+def replay(record: Path, *flags: str) -> subprocess.CompletedProcess[str]:
+    """``valter-gateway --replay RECORD FLAGS``, run to its end."""
+    return subprocess.run(
+        [sys.executable, "-m", "gateway.cli", "--replay", str(record), *flags],
+        capture_output=True, text=True, timeout=120,
+    )  # fmt: skip
+
+
+def edited_copy(source: Recording, dest: Path, edit: Callable[[str, dict], dict | None]) -> Path:
+    """``source`` written again at ``dest``: its schemas, and each message at its log time
+    with the data ``edit(topic, data)`` returns (None: the message is left out)."""
+    with Recorder(dest) as out:
+        for topic, schema in source.schemas.items():
+            out.register(topic, schema)
+        for m in source.messages:
+            data = edit(m.topic, m.data)
+            if data is not None:
+                out.write(m.topic, data, log_time_ns=m.log_time_ns)
+    return dest
+
+
 def _stop(proc: subprocess.Popen, signalled: bool = False) -> tuple[int, dict]:
     if not signalled:
         proc.send_signal(signal.SIGTERM)
@@ -265,12 +287,9 @@ def test_wall_clock_session_recovery_shutdown_and_replay(rig):
     assert not rec.truncated
     events = [m.data["kind"] for m in rec.topic("/gateway/event")]
     assert "port" in events and "link_rejected" in events
-    replay = subprocess.run(
-        [sys.executable, "-m", "gateway.cli", "--replay", str(record), "--json-summary"],
-        capture_output=True, text=True, timeout=120,
-    )  # fmt: skip
-    result = json.loads(replay.stdout)
-    assert replay.returncode == 0 and result["reproduced"] and result["replies"] == 50
+    run = replay(record, "--json-summary")
+    result = json.loads(run.stdout)
+    assert run.returncode == 0 and result["reproduced"] and result["replies"] == 50
 
 
 def test_bad_sensor_data_holds_then_ends_alter(rig):
@@ -364,8 +383,6 @@ def test_host_fault_on_data_loss(rig):
 def test_replay_reports_the_first_difference(rig, tmp_path, field, value):
     """A reply's bytes, and in a version 3 recording (docs/gateway.md) the standoff
     prediction too, are compared: a changed one is named with its cycle."""
-    from valter.recording import Recorder
-
     controller, start, _zport, record = rig
     gateway = start()
     controller.wait_up()
@@ -375,19 +392,13 @@ def test_replay_reports_the_first_difference(rig, tmp_path, field, value):
     assert _stop(gateway)[0] == 0
     source = read_recording(record)
     assert field in source.schemas["/gateway/correction"]["properties"]
-    tampered = tmp_path / "tampered.mcap"
-    with Recorder(tampered) as out:
-        for topic, schema in source.schemas.items():
-            out.register(topic, schema)
-        for m in source.messages:
-            data = m.data
-            if m.topic == "/gateway/correction" and data["cycle"] == 6:
-                data = {**data, field: value}
-            out.write(m.topic, data, log_time_ns=m.log_time_ns)
-    run = subprocess.run(
-        [sys.executable, "-m", "gateway.cli", "--replay", str(tampered)],
-        capture_output=True, text=True, timeout=120,
-    )  # fmt: skip
+
+    def tamper(topic: str, data: dict) -> dict:
+        if topic == "/gateway/correction" and data["cycle"] == 6:
+            return {**data, field: value}
+        return data
+
+    run = replay(edited_copy(source, tmp_path / "tampered.mcap", tamper))
     assert run.returncode == 1
     assert "cycle 6" in run.stdout and str(value) in run.stdout
 

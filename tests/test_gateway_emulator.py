@@ -16,6 +16,7 @@ from pathlib import Path
 
 import pytest
 
+from tests.test_gateway_daemon import replay
 from valter.bus import free_port
 from valter.paths import Cylinder, circles_program
 from valter.recording import read_recording
@@ -162,10 +163,7 @@ def test_the_four_alter_modes_give_the_same_motion(runs):
 
 
 def test_replay_reproduces_the_emulator_run(runs):
-    result = subprocess.run(
-        [sys.executable, "-m", "gateway.cli", "--replay", str(runs[0].recording), "--json-summary"],
-        capture_output=True, text=True, timeout=120,
-    )  # fmt: skip
+    result = replay(runs[0].recording, "--json-summary")
     data = json.loads(result.stdout)
     assert result.returncode == 0 and data["reproduced"] and data["replies"] > 300
 

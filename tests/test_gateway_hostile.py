@@ -16,12 +16,14 @@ import zenoh
 from tests.test_gateway_daemon import (  # noqa: F401 (rig: a fixture)
     Sensor,
     _stop,
+    edited_copy,
     gateway_and_sensor,
+    replay,
     rig,
 )
 from valter.bus import query_json, sensor_key, status_key
 from valter.protocol import AlterEnd, CycleRequest, EndReason, Error, ErrorCode, Status
-from valter.recording import Recorder, read_recording
+from valter.recording import read_recording
 
 
 def _finish(proc: subprocess.Popen) -> tuple[int, dict, str]:
@@ -90,19 +92,12 @@ def test_nested_and_oversized_payloads_stop_no_bookkeeping_and_replay_counts_rep
     assert summary["samples_rejected"]["malformed"] >= 1
     assert summary["samples_rejected"]["oversized"] >= 1, summary
     assert not summary["work_errors"]
+
+    def thin(topic: str, data: dict) -> dict | None:
+        return None if topic == "/gateway/correction" and data["cycle"] >= 30 else data
+
     # a recording that lacks replies the gateway wrote is not "reproduced"
-    source = read_recording(record)
-    thinned = tmp_path / "thinned.mcap"
-    with Recorder(thinned) as out:
-        for topic, schema in source.schemas.items():
-            out.register(topic, schema)
-        for m in source.messages:
-            if m.topic != "/gateway/correction" or m.data["cycle"] < 30:
-                out.write(m.topic, m.data, log_time_ns=m.log_time_ns)
-    run = subprocess.run(
-        [sys.executable, "-m", "gateway.cli", "--replay", str(thinned)],
-        capture_output=True, text=True, timeout=120,
-    )  # fmt: skip
+    run = replay(edited_copy(read_recording(record), tmp_path / "thinned.mcap", thin))
     assert run.returncode == 1, run.stdout
     assert "lacks 10" in run.stdout
 
