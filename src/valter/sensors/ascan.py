@@ -29,6 +29,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from valter.bus.payloads import ASCAN_MAX_SAMPLES, AScan
+from valter.sensors.parameters import NON_NEGATIVE, POSITIVE, check
 from valter.workpiece import Cylinder
 
 if TYPE_CHECKING:
@@ -51,12 +52,8 @@ class AScanModel:
     noise: float = 0.01
 
     def __post_init__(self) -> None:
-        for name in ("frequency_mhz", "pulse_us", "sampling_mhz", "spot_mm"):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value > 0):
-                raise ValueError(f"{name} is {value!r}; allowed: a positive number")
-        if not (math.isfinite(self.noise) and self.noise >= 0):
-            raise ValueError(f"noise is {self.noise!r}; allowed: a number >= 0")
+        check(self, POSITIVE, "frequency_mhz", "pulse_us", "sampling_mhz", "spot_mm")
+        check(self, NON_NEGATIVE, "noise")
 
 
 def spot_grid(spot_mm: float, n: int = 9) -> tuple[np.ndarray, np.ndarray]:

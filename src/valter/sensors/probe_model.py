@@ -15,6 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from valter.sensors.ascan import AScanModel
+from valter.sensors.parameters import FRACTION, NON_NEGATIVE, POSITIVE, check
 
 MODELS = ("single", "tripod")
 #: The tripod's element angles about the beam axis, degrees from TOOL u towards v.
@@ -44,27 +45,12 @@ class ProbeModel:
     ascan: AScanModel | None = None
 
     def __post_init__(self) -> None:
-        positive = {
-            "sound_speed_m_s": self.sound_speed_m_s,
-            "max_range_mm": self.max_range_mm,
-            "amplitude_width_deg": self.amplitude_width_deg,
-            "tripod_radius_mm": self.tripod_radius_mm,
-        }
-        for name, value in positive.items():
-            if not (math.isfinite(value) and value > 0):
-                raise ValueError(f"{name} is {value!r}; allowed: a positive number")
-        non_negative = {
-            "noise_mm": self.noise_mm,
-            "noise_amplitude": self.noise_amplitude,
-            "latency_ms": self.latency_ms,
-            "latency_jitter_ms": self.latency_jitter_ms,
-        }
-        for name, value in non_negative.items():
-            if not (math.isfinite(value) and value >= 0):
-                raise ValueError(f"{name} is {value!r}; allowed: a number >= 0")
-        for name, value in (("echo_threshold", self.echo_threshold), ("dropout", self.dropout)):
-            if not 0.0 <= value <= 1.0:
-                raise ValueError(f"{name} is {value!r}; allowed: a number in [0, 1]")
+        check(
+            self, POSITIVE, "sound_speed_m_s", "max_range_mm", "amplitude_width_deg",
+            "tripod_radius_mm",
+        )  # fmt: skip
+        check(self, NON_NEGATIVE, "noise_mm", "noise_amplitude", "latency_ms", "latency_jitter_ms")
+        check(self, FRACTION, "echo_threshold", "dropout")
         if not 100 <= self.sound_speed_m_s <= 1e4:
             raise ValueError(f"sound_speed_m_s is {self.sound_speed_m_s!r}; allowed: 100..10000")
         if self.model not in MODELS:
