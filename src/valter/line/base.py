@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 from abc import ABC, abstractmethod
 
 #: Largest read in one call, in bytes.
@@ -48,3 +49,15 @@ class Line(ABC):
     @abstractmethod
     def close(self) -> None:
         """Release the line; safe to call twice."""
+
+
+def write_descriptor(fd: int, data: bytes, where: str) -> int:
+    """Write ``data`` to the non-blocking descriptor ``fd`` (a pty master, a device): the
+    count it took, 0 when its buffer is full (EAGAIN and EWOULDBLOCK are a
+    :class:`BlockingIOError`); :class:`LineError` ``write to WHERE: ...`` when it failed."""
+    try:
+        return os.write(fd, data)
+    except BlockingIOError:
+        return 0
+    except OSError as exc:
+        raise LineError(f"write to {where}: {exc.strerror}") from None

@@ -9,7 +9,7 @@ import termios
 import tty
 from pathlib import Path
 
-from valter.line.base import READ_SIZE, Line, LineError
+from valter.line.base import READ_SIZE, Line, LineError, write_descriptor
 
 #: Where the kernel puts pty slaves; a symlink into it is a stale link of a previous run.
 PTS_DIR = "/dev/pts/"
@@ -65,12 +65,7 @@ class PtyLine(Line):
             raise LineError(f"read from {self.path}: {exc.strerror}") from None
 
     def write(self, data: bytes) -> int:
-        try:
-            return os.write(self._master, data)
-        except BlockingIOError:
-            return 0
-        except OSError as exc:
-            raise LineError(f"write to {self.path}: {exc.strerror}") from None
+        return write_descriptor(self._master, data, self.path)
 
     def reopen(self) -> str:
         """Close the pty and create a new one (the link moves to it); returns its path."""

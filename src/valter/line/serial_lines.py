@@ -12,14 +12,13 @@ goes through pyserial (it sets its socket non-blocking and exposes ``fileno``);
 from __future__ import annotations
 
 import contextlib
-import errno
 import os
 import select
 from typing import Any, ClassVar
 
 import serial
 
-from valter.line.base import READ_SIZE, Line, LineError
+from valter.line.base import READ_SIZE, Line, LineError, write_descriptor
 
 _SETTINGS: dict[str, Any] = {
     "bytesize": 8,
@@ -103,14 +102,7 @@ class DeviceLine(_PyserialLine):
         return data
 
     def write(self, data: bytes) -> int:
-        try:
-            return os.write(self._fd, data)
-        except BlockingIOError:
-            return 0
-        except OSError as exc:
-            if exc.errno in (errno.EAGAIN, errno.EWOULDBLOCK):
-                return 0
-            raise LineError(f"write to {self.url}: {exc.strerror}") from None
+        return write_descriptor(self._fd, data, self.url)
 
 
 class SocketLine(_PyserialLine):
