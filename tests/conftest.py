@@ -10,14 +10,15 @@ import pytest
 
 
 @pytest.fixture(scope="session")
-def demo_one_ring(tmp_path_factory) -> Path:
-    """``valter demo --rings 1 --out DIR`` (lockstep, with and without ALTER), run once for
-    every test that reads what it wrote; returns DIR. The run's own exit code, stdout and
-    stderr are in ``DIR/../demo.*``."""
+def demo_run(tmp_path_factory) -> Path:
+    """``valter demo --rings 4 --out DIR`` (lockstep, with and without ALTER; the C-scan of
+    the corrected scan), run once for every test that reads what it wrote; returns DIR. The
+    run's own exit code, stdout and stderr are in ``DIR/../demo.*``. (The corrected run's
+    summary, C-scan and flaws are byte-identical to those of ``--skip-uncorrected``.)"""
     out = tmp_path_factory.mktemp("demo") / "demo-out"
     result = subprocess.run(
-        [sys.executable, "-m", "valter.cli", "demo", "--rings", "1", "--out", str(out)],
-        capture_output=True, text=True, timeout=300, check=False,
+        [sys.executable, "-m", "valter.cli", "demo", "--rings", "4", "--out", str(out)],
+        capture_output=True, text=True, timeout=400, check=False,
     )  # fmt: skip
     (out.parent / "demo.stdout").write_text(result.stdout)
     (out.parent / "demo.stderr").write_text(result.stderr)

@@ -7,20 +7,14 @@ from __future__ import annotations
 
 import json
 import math
-import subprocess
-import sys
 
 import numpy as np
 
 
-def test_demo_cscan_finds_the_planted_flaws_and_nothing_else(tmp_path) -> None:
-    out = tmp_path / "demo-out"
-    result = subprocess.run(
-        [sys.executable, "-m", "valter.cli", "demo", "--rings", "4", "--skip-uncorrected",
-         "--out", str(out)],
-        capture_output=True, text=True, timeout=400, check=False,
-    )  # fmt: skip
-    assert result.returncode == 0, result.stderr[-3000:]
+def test_demo_cscan_finds_the_planted_flaws_and_nothing_else(demo_run) -> None:
+    out = demo_run  # valter demo --rings 4 (tests/conftest.py)
+    rc = int((out.parent / "demo.rc").read_text())
+    assert rc == 0, (out.parent / "demo.stderr").read_text()[-3000:]
     summary = json.loads((out / "summary.json").read_text())
     planted, found = summary["flaws_planted"], summary["flaws_found"]
     assert len(found) == len(planted)  # no false flaw

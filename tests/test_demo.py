@@ -16,8 +16,8 @@ KEYS = {
 }
 
 
-def test_demo_writes_summary_plots_program_and_recordings(demo_one_ring) -> None:
-    out = demo_one_ring
+def test_demo_writes_summary_plots_program_and_recordings(demo_run) -> None:
+    out = demo_run
     rc = int((out.parent / "demo.rc").read_text())
     assert rc == 0, (out.parent / "demo.stderr").read_text()[-3000:]
     assert "standoff error RMS with ALTER" in (out.parent / "demo.stdout").read_text()

@@ -40,11 +40,11 @@ def layout_topics(node) -> set[str]:
 
 
 @pytest.fixture(scope="module")
-def demo_recording(demo_one_ring) -> Path:
-    """The recording of the corrected scan of ``valter demo --rings 1`` (tests/conftest.py)."""
-    rc = int((demo_one_ring.parent / "demo.rc").read_text())
-    assert rc == 0, (demo_one_ring.parent / "demo.stderr").read_text()[-3000:]
-    return demo_one_ring / "with-alter.mcap"
+def demo_recording(demo_run) -> Path:
+    """The recording of the corrected scan of ``valter demo`` (tests/conftest.py)."""
+    rc = int((demo_run.parent / "demo.rc").read_text())
+    assert rc == 0, (demo_run.parent / "demo.stderr").read_text()[-3000:]
+    return demo_run / "with-alter.mcap"
 
 
 def test_the_demos_own_recording_has_every_channel_of_the_shipped_layout(demo_recording):
