@@ -183,11 +183,6 @@ class Corrector:
         self.world_offset = [0.0] * 6
         self.roll_total_deg = 0.0
 
-    @property
-    def phi(self) -> float:
-        """The objective Phi where the roll was last prepared (nan without redundancy)."""
-        return self._phi
-
     def prepare_roll(self, joints_deg) -> None:
         """Compute the null-space roll velocity (eq. 6's secondary term) at ``joints_deg``
         (degrees), for the next cycle; call after the reply is written, once per reply.

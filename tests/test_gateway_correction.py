@@ -127,14 +127,14 @@ def test_redundancy_raises_the_objective(pose):
     cfg = build_config({"roll_limit_deg": 10.0, "total_cap_deg": 10.0})
     c = Corrector(cfg, AlterStart(AlterMode(3)), tool)
     c.prepare_roll(q)
-    phi0 = c.phi
-    rolled = 0.0
+    rolled, phis = 0.0, []
     for k in range(20):
         r = c.step(q, Measurement("k", k, k, 20.0, (0.0, 0.0), 0), k)
         rolled += r.roll_deg
+        phis.append(r.phi)  # the objective where this step's roll was prepared
         c.prepare_roll(q)
     assert abs(rolled) > 0.5
-    assert np.isfinite(phi0)
+    assert np.all(np.isfinite(phis))
 
 
 def test_the_linearised_step_is_the_pv_laws_cartesian_step(pose):
