@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pytest
 
-from tests import vector_builder
+from tests import link_vectors, vector_builder
 from valter.protocol import ddcmp
 from valter.protocol.ddcmp import ControlFrame, ControlType, DataFrame, Framer
 from valter.protocol.describe import describe, message_fields, message_from_fields
@@ -122,7 +122,7 @@ def test_named_error_vectors_report_the_documented_nak() -> None:
 
 @pytest.mark.parametrize("trace", LINK["traces"], ids=lambda t: t["name"])
 def test_link_traces_replay(trace: dict) -> None:
-    assert vector_builder._run_script(trace["script"]) == trace["transcript"]
+    assert link_vectors.run_script(trace["script"]) == trace["transcript"]
 
 
 def test_link_trace_recoveries_deliver_exactly_once() -> None:

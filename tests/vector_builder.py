@@ -13,11 +13,12 @@ import json
 from pathlib import Path
 from typing import Any
 
+from tests.link_vectors import link_file
+from tests.vector_rules import rules
 from valter.protocol import ddcmp
 from valter.protocol.crc import crc16
 from valter.protocol.ddcmp import DataFrame, Framer, NakReason
 from valter.protocol.describe import describe, message_fields
-from valter.protocol.link import Link
 from valter.protocol.messages import (
     AlterData,
     AlterEnd,
@@ -43,7 +44,7 @@ def _frames(data: bytes) -> list[dict[str, Any]]:
 def _vector(name: str, description: str, data: bytes) -> dict[str, Any]:
     return {
         "name": name,
-        "rules": _rules(name),
+        "rules": rules(name),
         "description": description,
         "hex": data.hex(" "),
         "items": _frames(data),
@@ -157,84 +158,6 @@ OUT_OF_RANGE = [
 ]
 
 
-#: the spec rules each vector illustrates (protocols/val2-alter.md); every vector has some
-RULES: dict[str, list[str]] = {
-    "alter-start-default": ["MSG-7", "VER-1", "MSG-16"],
-    "alter-start-tool-noncumulative": ["MSG-7", "LIM-4"],
-    "alter-start-max": ["MSG-7"],
-    "cycle-request-no-feedback": ["MSG-8"],
-    "cycle-request-two-joints": ["MSG-8", "MSG-16"],
-    "cycle-request-six-joints-limits": ["MSG-8"],
-    "location-report": ["MSG-9"],
-    "alter-end-program": ["MSG-10", "SES-4"],
-    "alter-end-host-request": ["MSG-10", "SES-5"],
-    "error-reply-timeout": ["MSG-11", "MSG-12", "CYC-5"],
-    "error-joint-limit": ["MSG-11"],
-    "error-host-fault-negative-arg": ["MSG-11", "SES-7"],
-    "alter-data-zero": ["MSG-14", "CYC-9"],
-    "alter-data-example": ["MSG-14", "MSG-16"],
-    "alter-data-max": ["MSG-14"],
-    "alter-data-min": ["MSG-14", "LIM-7"],
-    "alter-data-resolution": ["MSG-14", "MSG-5"],
-    "location-query": ["MSG-13"],
-    "cycle-request-reserved-status-bits": ["MSG-6", "MSG-16"],
-    "error-version": ["MSG-11", "VER-3", "VER-4"],
-    "empty": ["MSG-3"],
-    "unknown-type": ["MSG-3"],
-    "alter-data-short": ["MSG-3", "MSG-14"],
-    "alter-start-bad-mode": ["MSG-6", "MSG-7"],
-    "cycle-request-bad-feedback": ["MSG-8"],
-    "cycle-request-missing-joints": ["MSG-8"],
-    "alter-end-bad-reason": ["MSG-10"],
-    "error-bad-code": ["MSG-11"],
-    "alter-start-version-1": ["VER-2", "VER-3"],
-    "alter-start-version-3": ["VER-2", "VER-3"],
-    "location-report-o-190": ["MSG-9"],
-    "alter-data-dx-high": ["MSG-14", "MSG-5"],
-    "alter-data-rz-low": ["MSG-14", "MSG-5"],
-    "alter-data-echo": ["MSG-14", "CYC-1", "MSG-16"],
-    "alter-data-dx-rounds-off-range": ["MSG-5"],
-    "cycle-request-cycle": ["MSG-8", "CYC-1"],
-    "cycle-request-joint": ["MSG-8"],
-    "alter-start-lead": ["MSG-7", "TIM-4"],
-    "location-report-angle": ["MSG-9"],
-    "crc-check-value": ["FRM-5", "FRM-2", "MSG-3"],
-    "ack": ["FRM-3"],
-    "strt": ["FRM-3", "FRM-18"],
-    "stack": ["FRM-3", "FRM-18"],
-    "rep": ["FRM-3"],
-    "data-cycle-request": ["FRM-2", "MSG-1"],
-    "data-alter-data": ["FRM-2", "MSG-1"],
-    "sequence-wrap": ["LNK-1"],
-    "data-qsync-select": ["FRM-18"],
-    "data-max-count": ["FRM-12"],
-    "bad-header-crc": ["FRM-6", "FRM-10", "FRM-11", "FRM-14"],
-    "bad-data-crc": ["FRM-13", "FRM-14", "FRM-11"],
-    "truncated-header": ["FRM-15", "FRM-14"],
-    "truncated-data": ["FRM-15", "FRM-14"],
-    "over-long-count": ["FRM-12", "FRM-14"],
-    "unknown-control-type": ["FRM-12", "FRM-14"],
-    "noise-before-frame": ["FRM-8", "FRM-9", "FRM-7"],
-    "fill-between-frames": ["FRM-8", "PHY-3"],
-    "false-start-in-noise": ["FRM-8", "FRM-10", "FRM-11"],
-    "frame-inside-failed-frame": ["FRM-10", "FRM-14"],
-    "noise-burst-no-nak": ["FRM-9", "FRM-11"],
-    "foreign-address": ["FRM-16", "FRM-7"],
-    "maintenance-as-received": ["FRM-4"],
-    "startup": ["LNK-2", "LNK-3", "LNK-4", "LNK-1"],
-    "corrupted-frame-nak-retransmit": ["LNK-12", "LNK-13", "FRM-13"],
-    "dropped-frame-rep-recovery": ["LNK-14", "LNK-15", "LNK-13"],
-    "duplicated-frame-suppressed": ["LNK-9", "LNK-11"],
-    "stack-while-running": ["LNK-7"],
-}
-
-
-def _rules(name: str) -> list[str]:
-    if name.startswith("nak-"):
-        return ["FRM-3", "LNK-12"]
-    return RULES[name]
-
-
 def messages_file() -> dict[str, Any]:
     return {
         "description": "Application messages (payload of one DDCMP data message): payload "
@@ -242,18 +165,18 @@ def messages_file() -> dict[str, Any]:
         "vectors": [
             {
                 "name": n,
-                "rules": _rules(n),
+                "rules": rules(n),
                 "payload_hex": m.encode().hex(" "),
                 "message": message_fields(m),
             }
             for n, m in MESSAGES
         ],
         "invalid_payloads": [
-            {"name": n, "rules": _rules(n), "payload_hex": h, "error_contains": e}
+            {"name": n, "rules": rules(n), "payload_hex": h, "error_contains": e}
             for n, h, e in INVALID_PAYLOADS
         ],
         "out_of_range": [
-            {"name": n, "rules": _rules(n), "message": f, "field": fld, "value": v}
+            {"name": n, "rules": rules(n), "message": f, "field": fld, "value": v}
             for n, f, fld, v in OUT_OF_RANGE
         ],
     }
@@ -330,98 +253,6 @@ def frames_file() -> dict[str, Any]:
         "description": "Byte streams as a receiver sees them and the frames or errors it "
         "must report, in order (the objects `valter decode` prints).",
         "vectors": vectors,
-    }
-
-
-def _run_script(script: list[dict[str, Any]]) -> list[dict[str, Any]]:
-    """Runs two links, A and B, over a scripted line; returns the transcript of frames."""
-    links = {"A": Link(rep_timeout=0.1, ack_delay=0.0), "B": Link(rep_timeout=0.1, ack_delay=0.0)}
-    transcript: list[dict[str, Any]] = []
-    in_flight: dict[str, bytes] = {"A": b"", "B": b""}
-    for step in script:
-        now = step["t"]
-        op = step["op"]
-        who = step.get("who", "A")
-        if op == "start":
-            links[who].start(now)
-        elif op == "send":
-            links[who].send(bytes.fromhex(step["payload"]), now)
-        elif op == "tick":
-            links[who].tick(now)
-        elif op == "restack":  # a STACK repeated by the peer (our ACK to it was lost)
-            in_flight[who] += ddcmp.stack().encode()
-        for side in ("A", "B"):
-            in_flight[side] += links[side].data_to_send()
-        if op in ("deliver", "corrupt", "drop", "duplicate"):
-            framer = Framer()
-            frames = framer.feed(in_flight[who])
-            in_flight[who] = b""
-            peer = "B" if who == "A" else "A"
-            for i, frame in enumerate(frames):
-                raw = frame.encode()
-                line = raw
-                if op == "corrupt" and i == step.get("index", 0):
-                    line = raw[:-1] + bytes((raw[-1] ^ 0x01,))
-                if op == "drop" and i == step.get("index", 0):
-                    line = b""
-                if op == "duplicate" and i == step.get("index", 0):
-                    line = raw + raw
-                events = links[peer].receive(line, now)
-                transcript.append(
-                    {
-                        "t": now,
-                        "from": who,
-                        "sent_hex": raw.hex(" "),
-                        "line_hex": line.hex(" "),
-                        "events": [type(e).__name__ for e in events],
-                    }
-                )
-                in_flight[peer] += links[peer].data_to_send()
-    return transcript
-
-
-def _script_pair() -> list[dict[str, Any]]:
-    steps = [("start", "A"), ("start", "B")] + [("deliver", w) for w in "ABAB"]
-    return [{"t": 0.0, "op": op, "who": who} for op, who in steps]
-
-
-def link_file() -> dict[str, Any]:
-    payload = CycleRequest(0).encode().hex(" ")
-    start = _script_pair()
-    send = {"t": 1.0, "op": "send", "who": "A", "payload": payload}
-
-    def steps(t: float, *ops: str) -> list[dict[str, Any]]:
-        return [{"t": t, "op": op, "who": who} for op, who in (o.split(":") for o in ops)]
-
-    scripts = {
-        "startup": start,
-        "corrupted-frame-nak-retransmit": [
-            *start,
-            send,
-            *steps(1.0, "corrupt:A", "deliver:B", "deliver:A", "deliver:B"),
-        ],
-        "dropped-frame-rep-recovery": [
-            *start,
-            send,
-            *steps(1.0, "drop:A"),
-            *steps(1.2, "tick:A", "deliver:A", "deliver:B", "deliver:A", "deliver:B"),
-        ],
-        "duplicated-frame-suppressed": [*start, send, *steps(1.0, "duplicate:A", "deliver:B")],
-        "stack-while-running": [*start, *steps(1.0, "restack:A", "deliver:A", "deliver:B")],
-    }
-    return {
-        "description": "Link exchanges between two stations A and B (rep_timeout 0.1 s, "
-        "ack_delay 0): the script of operations and the transcript of every frame sent, what "
-        "the line delivered and the receiver's events.",
-        "traces": [
-            {
-                "name": name,
-                "rules": _rules(name),
-                "script": script,
-                "transcript": _run_script(script),
-            }
-            for name, script in scripts.items()
-        ],
     }
 
 
