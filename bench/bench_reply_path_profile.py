@@ -8,8 +8,9 @@ sample check (``SampleIntake.newest_valid``), ``ReplyPath.on_request`` and insid
 ``Corrector.step`` and its clamp (``clamp_to_caps``), and the reply's encoding and
 queueing (``HostSession.reply``). "Other" is the whole ``_on_data`` less the phases (the
 dispatch, the write, the record, the timer). The after-reply work
-(``ReplyPath.prepare_next``: the estimator's update, the prediction table, the
-linearisation) is timed too: it is what the slack does so that the reply does not.
+(``ReplyPath.prepare_step``, in two halves: the redundancy term, then the estimator's
+update, the prediction table and the linearisation) is timed too: it is what the slack
+does so that the reply does not.
 
 ``python -m bench.bench_reply_path_profile --cprofile`` prints cProfile's view of
 ``_on_data`` instead (per function, slower by the profiler's own cost). ``--clock cpu``
@@ -41,7 +42,7 @@ PHASES = (
     ("  Corrector.step", "path.corrector", "step"),
     ("    clamp_to_caps", "module:gateway.correction", "clamp_to_caps"),
     ("reply encode + queue", "session", "reply"),
-    ("after the reply: prepare_next", "path", "prepare_next"),
+    ("after the reply: prepare_step (each half)", "path", "prepare_step"),
 )
 
 
@@ -87,8 +88,8 @@ def _instrument(gw, clock: Callable[[], int]) -> tuple[dict[str, list[int]], Cal
         if path.startswith("module:"):
             undo.append((owner, attr, getattr(owner, attr)))
         times[label] = []
-        # prepare_next is also called, with nothing to do, at the start of on_request
-        busy = (lambda: bool(gw.path._unprepared)) if attr == "prepare_next" else None
+        # prepare_step is also called, with nothing to do, at the start of on_request
+        busy = (lambda: bool(gw.path._unprepared)) if attr == "prepare_step" else None
         setattr(owner, attr, _timed(getattr(owner, attr), times[label], busy, clock))
     gw._on_data = _timed(gw._on_data, times["whole _on_data"], clock=clock)
 
@@ -148,7 +149,8 @@ def run(quick: bool, n: int | None = None, clock: str = "wall", late: bool = Fal
         f"\n\n{n} requests each way, {clock} clock, three samples before each, {samples}. "
         "Nested phases are part of the one above them; the timers themselves add about "
         "0.2 us each (wall) or 1 us (cpu). "
-        "prepare_next runs after the reply is written (the slack), not in the reply path."
+        "prepare_step runs after the reply is written (the slack, two items), not in the "
+        "reply path."
     )
 
 

@@ -248,7 +248,7 @@ class Gateway(Dispatch):
         record.cpu_ns = time.thread_time_ns() - cpu_ns
         self._records.append(record)
         self.slack.add(
-            self.path.prepare_next, self._account, self._drain, self._gc.collect, *self._periodic
+            self.path.prepare_step, self._account, self._drain, self._gc.collect, *self._periodic
         )
         self.times.replied(request.cycle, read_ns, record.written_ns)
 

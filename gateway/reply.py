@@ -64,6 +64,8 @@ class ReplyPath:
         #: term's); the joints predicted for the next cycle (its linearisation's) are
         #: asked when it is prepared, before the next request is observed
         self._unprepared: deque[tuple[int, list[float]]] = deque()
+        #: the first of them has its redundancy term (:meth:`prepare_step`)
+        self._rolled = False
 
     def on_start(self, start: AlterStart, deadline_s: float) -> None:
         """ALTER_START: a new session (the host deadline ``deadline_s`` in s from a
@@ -72,12 +74,14 @@ class ReplyPath:
         self.session += 1
         self.corrector = None
         self._unprepared.clear()
+        self._rolled = False
 
     def on_end(self) -> None:
         """The session ended: no replies until the next ALTER_START."""
         self.start = None
         self.corrector = None
         self._unprepared.clear()
+        self._rolled = False
 
     def on_location(self, report: LocationReport) -> Corrector | None:
         """The session's first LOCATION_REPORT builds its corrector (returned; None when
@@ -138,9 +142,27 @@ class ReplyPath:
     def prepare_next(self) -> None:
         """The redundancy term and the linearisation for the cycle after each reply not
         yet prepared for, in reply order."""
+        while self.prepare_step():
+            pass
+
+    def prepare_step(self) -> bool:
+        """One half of :meth:`prepare_next` (the redundancy term, or the linearisation
+        after it), so the loop's slack can read a request between the two (each is a few
+        hundred microseconds, together the longest slack item at 4 ms cycles,
+        bench.bench_controller_view); True while more is left. A request answered in
+        between first finishes the preparation (:meth:`on_request`), so the order stays
+        step k, prepare k + 1, step k + 1."""
+        if not self._unprepared:
+            return False
         corrector = self.corrector
-        while self._unprepared:
-            following, joints = self._unprepared.popleft()
-            if corrector is not None:
-                corrector.prepare_roll(joints)
-                corrector.linearize(self.joints.predict(following), following)
+        following, joints = self._unprepared[0]
+        if corrector is None:
+            self._unprepared.popleft()
+        elif not self._rolled:
+            corrector.prepare_roll(joints)
+            self._rolled = True
+        else:
+            self._unprepared.popleft()
+            self._rolled = False
+            corrector.linearize(self.joints.predict(following), following)
+        return bool(self._unprepared)

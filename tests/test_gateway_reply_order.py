@@ -36,9 +36,10 @@ def _measurement(k: int) -> Measurement:
     return Measurement("probe", k, FIRST + k - 1, 20.0 + 0.4 * ((k % 5) - 2), None, 0)
 
 
-def _replies(session, grouping: int) -> list[bytes]:
+def _replies(session, grouping: int, steps: int | None = None) -> list[bytes]:
     """Answer the requests ``grouping`` at a time, as if each group came in one read and
-    the after-reply work ran only after the whole group was answered."""
+    the after-reply work ran only after the whole group was answered (``steps``: only that
+    many of its halves, the next request then coming before the rest)."""
     report, requests = session
     path = ReplyPath(build_config({}), JointFeedback())
     path.on_start(_start(), 0.005)
@@ -49,7 +50,11 @@ def _replies(session, grouping: int) -> list[bytes]:
             answered = path.on_request(requests[k], 0, _measurement(k), ())
             assert answered is not None
             out.append(answered[0].encode())
-        path.prepare_next()
+        if steps is None:
+            path.prepare_next()
+        else:
+            for _ in range(steps):
+                path.prepare_step()
     return out
 
 
@@ -58,6 +63,17 @@ def test_same_replies_whether_the_slack_ran_between_requests_or_not(session) -> 
     assert len(set(one_by_one)) > 1  # the test exercises corrections, not holds
     assert _replies(session, 2) == one_by_one
     assert _replies(session, 3) == one_by_one
+
+
+def test_same_replies_when_a_request_comes_between_the_halves_of_the_preparation(
+    session,
+) -> None:
+    """The slack prepares the next cycle in two items (the redundancy term, then the
+    linearisation); a request read between them, or before either, gets the same reply."""
+    one_by_one = _replies(session, 1)
+    assert _replies(session, 1, steps=1) == one_by_one
+    assert _replies(session, 1, steps=0) == one_by_one
+    assert _replies(session, 2, steps=1) == one_by_one
 
 
 def test_a_request_is_answered_at_its_own_joints_not_a_later_ones(session) -> None:
