@@ -6,10 +6,10 @@ written once here: the corrector is built at the session's first LOCATION_REPORT
 linearisation for the first cycle); each request is answered with the linearisation
 prepared for it (:meth:`ReplyPath.on_request`, which returns the reply and its
 :class:`gateway.records.CycleRecord`); after the reply, in the loop's slack,
-:meth:`ReplyPath.prepare_next` computes the redundancy term at the reply's joints and the
-linearisation for the next cycle at the joints predicted for it. When one read holds
-several requests, each is answered before any preparation, except the one the next
-request needs, so the order stays: step k, prepare k + 1, step k + 1.
+:meth:`ReplyPath.prepare_step` computes the redundancy term at the reply's joints and, as
+a second item, the linearisation for the next cycle at the joints predicted for it. When
+one read holds several requests, each is answered before any preparation, except the one
+the next request needs, so the order stays: step k, prepare k + 1, step k + 1.
 
 The joints a reply is computed at and those the next cycle is prepared at are both taken
 when the request is answered (:class:`Joints`), so neither depends on when the slack ran
