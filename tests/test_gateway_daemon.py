@@ -188,13 +188,19 @@ def rig(tmp_path):
     controller.close()
 
 
-def gateway_and_sensor(rig, *extra: str) -> tuple[subprocess.Popen, Sensor]:
-    """The gateway started with ``extra`` and its link up, and a :class:`Sensor` on its
-    Zenoh port given 0.5 s to reach it (the Zenoh link between the two sessions)."""
-    controller, start, zport, _record = rig
+def gateway_up(rig, *extra: str) -> subprocess.Popen:
+    """The gateway started with ``extra``, its link up with the rig's controller."""
+    controller, start, _zport, _record = rig
     gateway = start(*extra)
     controller.wait_up()
-    sensor = Sensor(zport)
+    return gateway
+
+
+def gateway_and_sensor(rig, *extra: str) -> tuple[subprocess.Popen, Sensor]:
+    """:func:`gateway_up`, and a :class:`Sensor` on its Zenoh port given 0.5 s to reach it
+    (the Zenoh link between the two sessions)."""
+    gateway = gateway_up(rig, *extra)
+    sensor = Sensor(rig[2])  # on the rig's Zenoh port
     time.sleep(0.5)
     return gateway, sensor
 
@@ -229,10 +235,9 @@ def _stop(proc: subprocess.Popen, signalled: bool = False) -> tuple[int, dict]:
 
 
 def test_wall_clock_session_recovery_shutdown_and_replay(rig):
-    controller, start, zport, record = rig
+    controller, _start, zport, record = rig
     timing = record.with_name("timing.jsonl")
-    gateway = start("--max-age-ms", "2000", "--timing-log", str(timing))
-    controller.wait_up()
+    gateway = gateway_up(rig, "--max-age-ms", "2000", "--timing-log", str(timing))
     sensor = Sensor(zport)
     cycles = LatestSubscriber(sensor.session, cycle_key("puma"))
     time.sleep(0.5)  # the Zenoh link between the two sessions
@@ -337,9 +342,8 @@ def test_bad_sensor_data_holds_then_ends_alter(rig):
 
 
 def test_sigkill_leaves_a_readable_recording(rig):
-    controller, start, _zport, record = rig
-    gateway = start()
-    controller.wait_up()
+    controller, _start, _zport, record = rig
+    gateway = gateway_up(rig)
     controller.start_alter()
     for cycle in range(80):
         controller.request(cycle)
@@ -360,9 +364,8 @@ def test_sigkill_leaves_a_readable_recording(rig):
 
 
 def test_host_fault_on_data_loss(rig):
-    controller, start, _zport, _record = rig
-    gateway = start("--hold-limit-ms", "100", "--on-data-loss", "host_fault")
-    controller.wait_up()
+    controller, _start, _zport, _record = rig
+    gateway = gateway_up(rig, "--hold-limit-ms", "100", "--on-data-loss", "host_fault")
     controller.start_alter(mode=1)
     errors = []
     for cycle in range(200):  # no sensor at all: hold, then ERROR HOST_FAULT (breaks early)
@@ -383,9 +386,8 @@ def test_host_fault_on_data_loss(rig):
 def test_replay_reports_the_first_difference(rig, tmp_path, field, value):
     """A reply's bytes, and in a version 3 recording (docs/gateway.md) the standoff
     prediction too, are compared: a changed one is named with its cycle."""
-    controller, start, _zport, record = rig
-    gateway = start()
-    controller.wait_up()
+    controller, _start, _zport, record = rig
+    gateway = gateway_up(rig)
     controller.start_alter(mode=3)
     for cycle in range(10):
         controller.request(cycle)
@@ -404,9 +406,8 @@ def test_replay_reports_the_first_difference(rig, tmp_path, field, value):
 
 
 def test_a_version_1_controller_is_refused_and_named(rig):  # VER-3
-    controller, start, _zport, _record = rig
-    gateway = start()
-    controller.wait_up()
+    controller, _start, _zport, _record = rig
+    gateway = gateway_up(rig)
     v1 = AlterStart(AlterMode(3), first_cycle=4).encode()[:17]
     controller.link.send(v1, time.monotonic())
     controller._write(False)  # the rig writes what its link queued

@@ -18,6 +18,7 @@ from tests.test_gateway_daemon import (  # noqa: F401 (rig: a fixture)
     _stop,
     edited_copy,
     gateway_and_sensor,
+    gateway_up,
     replay,
     rig,
 )
@@ -198,9 +199,8 @@ def test_misses_are_counted_as_the_controller_counted_them(rig):  # noqa: F811
     timeout 4): requests 11-14 carry REPLY_MISSED, the fifth miss stops the arm with
     ERROR REPLY_TIMEOUT arg 5; the controller counted 5 misses, and they reach the
     gateway all at once when it runs again (SIGSTOP, a VM pause)."""
-    controller, start, _zport, _record = rig
-    gateway = start()
-    controller.wait_up()
+    controller, _start, _zport, _record = rig
+    gateway = gateway_up(rig)
     controller.start_alter(mode=3)
     for cycle in range(10):
         time.sleep(0.028)
@@ -294,9 +294,8 @@ def test_a_session_that_starts_in_the_same_read_as_the_last_one_ends_is_answered
     from tests.test_gateway_daemon import REPORT
     from valter.protocol import AlterMode, AlterStart
 
-    controller, start, _zport, _record = rig
-    gateway = start()
-    controller.wait_up()
+    controller, _start, _zport, _record = rig
+    gateway = gateway_up(rig)
     controller.start_alter(mode=3)
     for cycle in range(5):
         controller.request(cycle)
