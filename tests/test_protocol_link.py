@@ -84,6 +84,13 @@ def test_send_before_running_is_refused() -> None:
         link.send(b"x", 0.0)
 
 
+def test_link_up_names_the_states_a_failed_start_up_left() -> None:
+    a, b = Link(), Link()
+    b.start = lambda now, **_: None  # b stays halted and ignores a's STRT
+    with pytest.raises(LinkError, match="left the links ISTRT and HALTED"):
+        link_up(a, b)
+
+
 @pytest.mark.parametrize("size", [0, 16384])
 def test_a_payload_no_data_message_carries_is_refused_when_queued(size: int) -> None:
     line = Line()
