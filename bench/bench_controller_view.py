@@ -27,7 +27,8 @@ to MCAP.
 
 Runs: 28 ms cycles at 19200 and at 9600 baud (paced), and 4 ms cycles unpaced (the rate
 of KUKA RSI and ABB EGM; reply lead from the spec's rule, L = 2). Each 60 s by default
-(``--quick``: 10 s); ``BENCH_GATEWAY_SECONDS=600`` gives the issue's 10-minute soak.
+(``--quick``: 10 s); ``BENCH_GATEWAY_SECONDS=600`` gives the issue's 10-minute soak;
+``BENCH_CONTROLLER_VIEW_RUNS=19200`` (or ``9600``, ``4ms``, comma-separated) runs only those.
 """
 
 from __future__ import annotations
@@ -59,11 +60,25 @@ from valter.response_attribution import (
 )
 
 TITLE = "Controller-observed response time of valter-gateway (28 ms paced, 4 ms unpaced)"
-RUNS = (
-    ("28 ms, 19200 baud, paced", 19200, 0.028, True),
-    ("28 ms, 9600 baud, paced", 9600, 0.028, True),
-    ("4 ms, unpaced pty", 4_000_000, 0.004, False),
-)
+RUNS = {
+    "19200": ("28 ms, 19200 baud, paced", 19200, 0.028, True),
+    "9600": ("28 ms, 9600 baud, paced", 9600, 0.028, True),
+    "4ms": ("4 ms, unpaced pty", 4_000_000, 0.004, False),
+}
+
+
+def selected_runs() -> list[tuple[str, int, float, bool]]:
+    """The runs named in ``BENCH_CONTROLLER_VIEW_RUNS`` (comma-separated keys of
+    :data:`RUNS`, e.g. ``19200`` for a 10-minute run of that one; unset: all)."""
+    names = os.environ.get("BENCH_CONTROLLER_VIEW_RUNS", "")
+    keys = [k.strip() for k in names.split(",") if k.strip()] or list(RUNS)
+    unknown = [k for k in keys if k not in RUNS]
+    if unknown:
+        raise SystemExit(
+            f"BENCH_CONTROLLER_VIEW_RUNS: unknown run {', '.join(unknown)}; "
+            f"allowed: {', '.join(RUNS)}"
+        )
+    return [RUNS[k] for k in keys]
 
 
 #: the stall monitors' SCHED_FIFO priority: above the controller (RT_PRIORITY + 1)
@@ -250,7 +265,7 @@ def run(quick: bool) -> str:
     ]
     monitors = ""
     with tempfile.TemporaryDirectory() as tmp:
-        for label, baud, cycle_s, paced in RUNS:
+        for label, baud, cycle_s, paced in selected_runs():
             print(f"   {label}, {seconds:g} s", file=sys.stderr)
             view, gw, found = run_one(Path(tmp), baud, cycle_s, paced, seconds, rt)
             rows.append(_row(label, view, gw))
