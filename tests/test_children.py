@@ -1,6 +1,7 @@
 """valter.children as docs/reliability.md ("Process ownership") describes it: stop() ends
 each child's whole process group, kills what ignores SIGTERM after the grace period, and a
-child dies with its parent even when the parent is SIGKILLed; signals_raise() turns
+child dies with its parent even when the parent is SIGKILLed (and only then, whichever
+thread started it); signals_raise() turns
 SIGTERM, SIGINT and SIGHUP into Stopped."""
 
 from __future__ import annotations
@@ -61,15 +62,29 @@ def test_stop_ends_the_childs_whole_group(tmp_path: Path) -> None:
     assert wait_gone(int(grandchild_pid.read_text()))
 
 
-def test_a_child_dies_with_its_parent_even_by_sigkill(tmp_path: Path) -> None:
+# the kernel's parent-death signal follows the thread that forked: a child started from a
+# thread that then returned was stopped at once (the fault matrix's restarted emulator and
+# gateway, started from its injection thread, exited within a second, logging nothing)
+@pytest.mark.parametrize("from_thread", [False, True], ids=["main thread", "ended thread"])
+def test_a_child_dies_with_its_parent_even_by_sigkill(tmp_path: Path, from_thread: bool) -> None:
     child_pid = tmp_path / "pid"
     script = textwrap.dedent(f"""
-        import sys, time
+        import os, sys, threading, time
         from pathlib import Path
         from valter.children import Children
         children = Children(Path({str(tmp_path)!r}))
-        p = children.start("sleeper", [sys.executable, "-c", "import time; time.sleep(60)"])
-        open({str(child_pid)!r}, "w").write(str(p.pid))
+        argv = [sys.executable, "-c", "import time; time.sleep(60)"]
+        started = []
+        if {from_thread}:
+            t = threading.Thread(target=lambda: started.append(children.start("sleeper", argv)))
+            t.start()
+            t.join()
+            while os.path.exists(f"/proc/self/task/{{t.native_id}}"):  # the OS thread ended
+                time.sleep(0.01)
+            time.sleep(0.5)  # a parent-death signal, if sent, has had time to act
+        else:
+            started.append(children.start("sleeper", argv))
+        open({str(child_pid)!r}, "w").write(str(started[0].pid))
         time.sleep(60)
     """)
     parent = subprocess.Popen([sys.executable, "-c", script])

@@ -4,19 +4,26 @@
 Ctrl-C reaches the parent only, which then stops the children in order), asks the kernel
 to send the child SIGTERM when the parent dies, however it dies, SIGKILL included
 (Linux ``PR_SET_PDEATHSIG``), and stops every group on exit: SIGTERM, then SIGKILL after
-``grace_s``. :func:`signals_raise` turns SIGTERM and SIGHUP into :class:`Stopped` (and
+``grace_s``. The kernel sends that signal when the *thread* that forked the child ends,
+not the process (prctl(2)), so a child started from any thread but the main one is forked
+by one spawner thread that lives as long as the process: a child started by a short-lived
+thread (a fault harness restarting a process) would otherwise be stopped the moment that
+thread returns. :func:`signals_raise` turns SIGTERM and SIGHUP into :class:`Stopped` (and
 SIGINT into it instead of KeyboardInterrupt) so that ``with`` blocks unwind and clean
 up; the caller exits with ``128 + signum``.
 """
 
 from __future__ import annotations
 
+import concurrent.futures
 import contextlib
 import ctypes
+import functools
 import os
 import signal
 import subprocess
 import sys
+import threading
 import time
 from collections.abc import Iterator
 from pathlib import Path
@@ -26,6 +33,8 @@ PR_SET_PDEATHSIG = 1
 #: resolved before any fork: the child between fork and exec must not load libraries
 _PRCTL = ctypes.CDLL(None, use_errno=True).prctl if sys.platform.startswith("linux") else None
 STOP_SIGNALS = (signal.SIGTERM, signal.SIGINT, signal.SIGHUP)
+#: forks the children started off the main thread (its one worker lives until exit)
+_SPAWNER = concurrent.futures.ThreadPoolExecutor(1, thread_name_prefix="valter-spawner")
 
 
 class Stopped(Exception):
@@ -81,7 +90,8 @@ class Children:
         kwargs: dict[str, Any] = {}
         if _PRCTL is not None:
             kwargs["preexec_fn"] = lambda: _die_with_parent(parent)
-        proc = subprocess.Popen(
+        spawn = functools.partial(
+            subprocess.Popen,
             argv,
             stdout=stdout if stdout is not None else log,
             stderr=log,
@@ -89,6 +99,8 @@ class Children:
             start_new_session=True,
             **kwargs,
         )
+        on_main = threading.current_thread() is threading.main_thread()
+        proc = spawn() if on_main else _SPAWNER.submit(spawn).result()
         self.children.append((name, proc))
         return proc
 
