@@ -10,13 +10,15 @@ the controller needed to recover, whether any cap was exceeded (per component or
 vector norm), whether the recording is complete up to the fault and readable by the mcap
 library's plain reader, and pass/fail against the row's expectation.
 
-Usage: ``python -m bench.faults [--only NAME ...] [--fast] [--json FILE] [--doc FILE]``.
+Usage: ``python -m bench.faults [--only NAME ...] [--fast] [--json FILE] [--doc FILE]
+[--keep DIR]``.
 Exit codes: 0 every row passed, 1 a row failed, 2 bad usage.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import sys
 import tempfile
@@ -221,6 +223,10 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--fast", action="store_true", help="only the rows `make test` runs")
     p.add_argument("--json", type=Path, help="write the rows as JSON to FILE")
     p.add_argument("--doc", type=Path, help="replace the matrix section of FILE (a .md)")
+    p.add_argument("--keep", type=Path, metavar="DIR",
+                   help="run in DIR (created if absent) and keep each row's programs, logs "
+                        "(ROW-NAME.log, a restarted process's ROW-NAME-2.log) and recordings "
+                        "there; by default a temporary folder, removed at the end")  # fmt: skip
     args = p.parse_args(argv)
     faults = [f for f in matrix() if (not args.fast or f.fast)]
     if args.only:
@@ -228,9 +234,14 @@ def main(argv: list[str] | None = None) -> int:
     if not faults:
         p.error("no row matches")
     rows: list[Row] = []
-    with tempfile.TemporaryDirectory(prefix="valter-faults-") as tmp:
+    with contextlib.ExitStack() as stack:
+        if args.keep is not None:
+            args.keep.mkdir(parents=True, exist_ok=True)
+            tmp = args.keep
+        else:
+            tmp = Path(stack.enter_context(tempfile.TemporaryDirectory(prefix="valter-faults-")))
         for fault in faults:
-            row = run_fault(fault, Path(tmp))
+            row = run_fault(fault, tmp)
             print(f"{'pass' if row.passed else 'FAIL'}  {row.fault}  ({row.seconds} s)"
                   + ("" if row.passed else "  " + "; ".join(row.why)),
                   file=sys.stderr, flush=True)  # fmt: skip

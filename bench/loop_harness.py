@@ -114,6 +114,7 @@ class Loop:
         self.tmp = tmp
         self.name = name
         self.procs: dict[str, subprocess.Popen] = {}  # the latest process of each name
+        self.starts: dict[str, int] = {}  # processes of each name started so far
         self._children = Children(tmp, grace_s=10.0)
         self.events: list[dict[str, Any]] = []
         self.cycle = 0
@@ -223,9 +224,12 @@ class Loop:
         return list(self.probe_samples)
 
     def _spawn(self, name: str, argv: list[str], stdout: int | None = None) -> subprocess.Popen:
-        """Start ``name``, logging to ``tmp/<run>-<name>.log`` (:class:`valter.children.Children`:
+        """Start ``name``, logging to ``tmp/<run>-<name>.log`` (a restart to
+        ``<run>-<name>-2.log``, so the first's log stays; :class:`valter.children.Children`:
         it dies with this process, and :meth:`close` stops it)."""
-        proc = self._children.start(f"{self.name}-{name}", argv, stdout)
+        self.starts[name] = self.starts.get(name, 0) + 1
+        log = f"{self.name}-{name}" + ("" if self.starts[name] == 1 else f"-{self.starts[name]}")
+        proc = self._children.start(log, argv, stdout)
         self.procs[name] = proc
         return proc
 
