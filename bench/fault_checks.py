@@ -4,28 +4,51 @@ reader, the controller's consecutive misses, and the per-row expectations."""
 
 from __future__ import annotations
 
+import collections
 import math
 from collections.abc import Callable
 from pathlib import Path
 
-from bench.loop_harness import LoopRun
+from bench.loop_harness import RECORDING_LOSS_S, LoopRun
 
 TOTAL_CAP_MM = 10.0  # the gateway's default total_cap_mm (gateway/config.py)
 TOTAL_CAP_DEG = 4.5
 
 
-def plain_read(path: Path) -> tuple[int, str | None]:
-    """Messages the mcap library's plain reader gets from ``path``, and its error if any."""
+def plain_read(path: Path) -> tuple[collections.Counter[str], str | None]:
+    """Messages per topic the mcap library's plain reader gets from ``path``, and its
+    error if any."""
     from mcap.reader import make_reader
 
-    count = 0
+    counts: collections.Counter[str] = collections.Counter()
     try:
         with open(path, "rb") as f:
-            for _ in make_reader(f).iter_messages():
-                count += 1
+            for _, channel, _ in make_reader(f).iter_messages():
+                counts[channel.topic] += 1
     except Exception as exc:
-        return count, f"{type(exc).__name__}: {exc}"
-    return count, None
+        return counts, f"{type(exc).__name__}: {exc}"
+    return counts, None
+
+
+def recording_problem(path: Path, must_hold: int | None) -> str | None:
+    """Why ``path`` is not complete up to the fault, or None. ``must_hold``: for a SIGKILLed
+    gateway's recording, the cycles it must hold (all but its last second, see
+    :data:`bench.loop_harness.RECORDING_LOSS_S`); an empty recording is then complete if the
+    kill came within its first second. Otherwise the recording must hold messages."""
+    if not path.exists():
+        return f"{path.name} missing"
+    counts, error = plain_read(path)
+    if error is not None:
+        return f"{path.name} not readable by the plain mcap reader: {error}"
+    if must_hold is None:
+        return None if counts.total() else f"{path.name} holds no message"
+    cycles = counts["/gateway/cycle"]
+    if cycles < must_hold:
+        return (
+            f"{path.name} holds {cycles} cycles of the {must_hold} answered more than "
+            f"{RECORDING_LOSS_S:g} s before the gateway was killed"
+        )
+    return None
 
 
 def totals(path: Path) -> list[tuple[float, ...]]:

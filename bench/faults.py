@@ -33,7 +33,7 @@ from bench.fault_checks import (
     caps_exceeded,
     gateway_did,
     no_misses,
-    plain_read,
+    recording_problem,
     recovers,
     recovers_or_stops,
     recovery_cycles,
@@ -75,7 +75,7 @@ class Row:
 
 @dataclass
 class Fault:
-    """One row: ``spec`` of the run, ``inject(loop)`` run once ``FAULT_AT_CYCLE`` is reached
+    """One row: ``spec`` of the run, ``inject(loop)`` run once ``at_cycle`` is reached
     (in a thread, so it may block), and ``expect(run) -> problems`` (empty: pass)."""
 
     name: str
@@ -85,6 +85,8 @@ class Fault:
     fast: bool = False
     #: the run may legitimately end the ALTER session early (the arm stopped safely)
     may_stop: bool = False
+    #: the gateway's answered ALTER cycles at which ``inject`` runs
+    at_cycle: int = FAULT_AT_CYCLE
 
 
 WALL = LoopSpec(clock="wall", points=24)
@@ -109,7 +111,10 @@ def matrix() -> list[Fault]:
               expect=stopped_safely(), may_stop=True),
         Fault("emulator killed and restarted (the program runs again)",
               inject=signal("emulator", "kill"), expect=relinked, may_stop=True),
-        Fault("gateway SIGKILL and restart", inject=signal("gateway", "kill"),
+        # killed well past its recording's first second (two rings: a lockstep ring may be
+        # over in one), so "all but the last second" must be in the killed one's recording
+        Fault("gateway SIGKILL and restart", spec=LoopSpec(rings=2),
+              inject=signal("gateway", "kill"), at_cycle=480,
               expect=stopped_safely("REPLY_TIMEOUT"), may_stop=True),
         Fault("Zenoh peer lost (sensor killed)", inject=signal("sensor", "kill"),
               expect=stopped_safely(), may_stop=True),
@@ -164,7 +169,7 @@ def run_fault(fault: Fault, tmp: Path) -> Row:
 
             def go() -> None:
                 try:
-                    if loop.wait_for_alter_cycles(FAULT_AT_CYCLE):
+                    if loop.wait_for_alter_cycles(fault.at_cycle):
                         fault.inject(loop)
                         injected.set()
                 except Exception as exc:
@@ -177,15 +182,12 @@ def run_fault(fault: Fault, tmp: Path) -> Row:
         run = loop.finish()
     why = fault.expect(run) + failures
     if fault.inject is not None and not injected.is_set() and not failures:
-        why.append(f"the fault was never injected (run ended before cycle {FAULT_AT_CYCLE})")
+        why.append(f"the fault was never injected (run ended before cycle {fault.at_cycle})")
     if run.exit_codes.get("gateway") not in (0, None) and "gateway" not in fault.name:
         why.append(f"gateway exited {run.exit_codes['gateway']}")
-    complete = True
-    for path in run.recordings:
-        count, error = plain_read(path) if path.exists() else (0, "missing")
-        if error is not None or count == 0:
-            complete = False
-            why.append(f"{path.name} not readable by the plain mcap reader: {error}")
+    problems = [recording_problem(p, run.must_hold.get(p)) for p in run.recordings]
+    why += [p for p in problems if p]
+    complete = not any(problems)
     capped = any(p.exists() and caps_exceeded(p) for p in run.recordings)
     if capped:
         why.append("a total-offset cap was exceeded")

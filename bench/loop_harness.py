@@ -35,6 +35,9 @@ ROBOT = "puma"
 SENSOR_KEY = f"valter/{ROBOT}/sensor/ultrasound/ultrasound0"
 CYLINDER = Cylinder()
 WORKPIECE = json.dumps(CYLINDER.workpiece().to_dict())
+#: what a SIGKILLed gateway's recording may lose: the messages of its last second (the
+#: recorder flushes a chunk once its oldest message is 0.5 s old; src/valter/recording/writer.py)
+RECORDING_LOSS_S = 1.0
 
 
 def endpoint(port: int) -> str:
@@ -92,6 +95,9 @@ class LoopRun:
     recording: Path
     #: every recording of the run, the killed gateway's first (``recording`` is the last)
     recordings: list[Path]
+    #: for the recording of each SIGKILLed gateway, the cycles it must hold: those whose
+    #: telemetry the harness had received ``RECORDING_LOSS_S`` before the kill
+    must_hold: dict[Path, int]
     line: dict[str, dict[str, int]]
     exit_codes: dict[str, int | None]
     notes: list[str] = field(default_factory=list)
@@ -131,7 +137,8 @@ class Loop:
         )
         self._zenoh = None
         self._probe_sub = None
-        self._answered = None  # the gateway's per-cycle telemetry, counted
+        self._answered: Arrivals | None = None  # the gateway's per-cycle telemetry
+        self.must_hold: dict[Path, int] = {}
         self.sensor_key_file: Path | None = None  # the probe's HMAC keys, when signed
 
     # --- start ---------------------------------------------------------------------------
@@ -207,13 +214,13 @@ class Loop:
         """The harness's own Zenoh session, listening before the probe and the gateway start
         (both connect to it), so it sees the probe's samples and the gateway's telemetry from
         the first: in lockstep the scan may be over before a late subscriber sees one."""
-        from valter.bus import LatestSubscriber, cycle_key, loopback_config, open_session
+        from valter.bus import cycle_key, loopback_config, open_session
 
         self._zenoh = open_session(loopback_config(listen_port=self.ports["harness"]))
         self._probe_sub = self._zenoh.declare_subscriber(
             SENSOR_KEY, lambda sample: self.probe_samples.append(_raw(sample))
         )
-        self._answered = LatestSubscriber(self._zenoh, cycle_key(ROBOT), decode_payload=False)
+        self._answered = Arrivals(self._zenoh, cycle_key(ROBOT))
 
     def latest_probe_samples(self, timeout_s: float = 5.0) -> list[tuple[bytes, bytes | None]]:
         """The probe's samples seen so far (payload and attachment; at most the last 4096),
@@ -252,7 +259,7 @@ class Loop:
         assert self._answered is not None, "start() first"
         deadline = time.monotonic() + timeout_s
         while time.monotonic() < deadline:
-            if self._answered.store.count >= cycles:
+            if self._answered.count >= cycles:
                 return True
             if self.procs["emulator"].poll() is not None:
                 return False
@@ -267,10 +274,15 @@ class Loop:
         os.kill(proc.pid, signal.SIGCONT)
 
     def kill(self, name: str) -> None:
+        """SIGKILL ``name``; for the gateway, note the cycles its recording must hold."""
         proc = self.procs[name]
         if proc.poll() is None:
             proc.kill()
+            killed_ns = time.time_ns()
             proc.wait(timeout=10)
+            if name == "gateway" and self._answered is not None:
+                cut = killed_ns - int(RECORDING_LOSS_S * 1e9)
+                self.must_hold[self.recording] = self._answered.before(cut)
 
     def restart_emulator(self) -> None:
         """Start the emulator again with the same arguments (a new pty, re-targeted by the
@@ -324,6 +336,7 @@ class Loop:
             emulator_summary=emu_summary,
             recording=self.recording,
             recordings=list(self.recordings),
+            must_hold=dict(self.must_hold),
             line=line,
             exit_codes={n: p.poll() for n, p in self.procs.items()},
             notes=notes() if notes else [],
@@ -345,3 +358,32 @@ class Loop:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+
+class Arrivals:
+    """Counts the samples on ``key`` the harness's ``session`` receives, keeping the
+    arrival times (wall clock, ns) of the latest ``keep``, so :meth:`before` can tell how
+    many had arrived by a recent moment. Zenoh calls back on its own threads."""
+
+    def __init__(self, session, key: str, keep: int = 8192) -> None:
+        self.count = 0
+        self._recent: collections.deque[int] = collections.deque(maxlen=keep)
+        self._lock = threading.Lock()
+        self._closed = False
+        self._subscriber = session.declare_subscriber(key, self._on_sample)
+
+    def _on_sample(self, _sample) -> None:
+        with self._lock:
+            self.count += 1
+            self._recent.append(time.time_ns())
+
+    def before(self, t_ns: int) -> int:
+        """Samples that had arrived by ``t_ns`` (exact while ``t_ns`` is within the kept
+        window; earlier, a lower bound)."""
+        with self._lock:
+            return self.count - sum(1 for t in self._recent if t > t_ns)
+
+    def close(self) -> None:
+        if not self._closed:
+            self._closed = True
+            self._subscriber.undeclare()
