@@ -82,7 +82,7 @@ def recovery_cycles(run: LoopRun) -> int:
 
 def gateway_did(run: LoopRun) -> str:
     s = run.summary or {}
-    parts = [f"{s.get('cycles', '?')} cycles"]
+    parts = [*run.notes, f"{s.get('cycles', '?')} cycles"]
     rejected = s.get("samples_rejected") or {}
     if rejected:
         parts.append("rejected " + ", ".join(f"{k} {v}" for k, v in sorted(rejected.items())))

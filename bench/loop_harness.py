@@ -139,6 +139,7 @@ class Loop:
         self._probe_sub = None
         self._answered: Arrivals | None = None  # the gateway's per-cycle telemetry
         self.must_hold: dict[Path, int] = {}
+        self.notes: list[str] = []  # what the harness did to the run, for the table
         self.sensor_key_file: Path | None = None  # the probe's HMAC keys, when signed
 
     # --- start ---------------------------------------------------------------------------
@@ -280,6 +281,8 @@ class Loop:
             proc.kill()
             killed_ns = time.time_ns()
             proc.wait(timeout=10)
+            answered = self._answered.count if self._answered is not None else "?"
+            self.notes.append(f"{name} SIGKILLed after {answered} answered cycles")
             if name == "gateway" and self._answered is not None:
                 cut = killed_ns - int(RECORDING_LOSS_S * 1e9)
                 self.must_hold[self.recording] = self._answered.before(cut)
@@ -295,6 +298,7 @@ class Loop:
             self.line.retarget(first["serial"])
         self._reader = threading.Thread(target=self._read_events, daemon=True)
         self._reader.start()
+        self.notes.append("emulator restarted")
 
     def restart_gateway(self, *extra: str) -> None:
         """Start the gateway again (same port, same recording file name + ``-2``)."""
@@ -307,6 +311,7 @@ class Loop:
         self.recordings.append(self.recording)
         argv[argv.index("--record") + 1] = str(self.recording)
         self._spawn("gateway", [*argv, *extra], stdout=subprocess.PIPE)
+        self.notes.append("restarted (the summary is the new gateway's)")
 
     # --- end -----------------------------------------------------------------------------
     def finish(self, notes: Callable[[], list[str]] | None = None) -> LoopRun:
@@ -339,7 +344,7 @@ class Loop:
             must_hold=dict(self.must_hold),
             line=line,
             exit_codes={n: p.poll() for n, p in self.procs.items()},
-            notes=notes() if notes else [],
+            notes=[*self.notes, *(notes() if notes else [])],
         )
 
     def close(self) -> None:
