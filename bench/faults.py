@@ -10,13 +10,15 @@ the controller needed to recover, whether any cap was exceeded (per component or
 vector norm), whether the recording is complete up to the fault and readable by the mcap
 library's plain reader, and pass/fail against the row's expectation.
 
-Usage: ``python -m bench.faults [--only NAME ...] [--fast] [--json FILE] [--doc FILE]``.
+Usage: ``python -m bench.faults [--only NAME ...] [--fast] [--json FILE] [--doc FILE]
+[--keep DIR]``.
 Exit codes: 0 every row passed, 1 a row failed, 2 bad usage.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import sys
 import tempfile
@@ -31,7 +33,7 @@ from bench.fault_checks import (
     caps_exceeded,
     gateway_did,
     no_misses,
-    plain_read,
+    recording_problem,
     recovers,
     recovers_or_stops,
     recovery_cycles,
@@ -73,7 +75,7 @@ class Row:
 
 @dataclass
 class Fault:
-    """One row: ``spec`` of the run, ``inject(loop)`` run once ``FAULT_AT_CYCLE`` is reached
+    """One row: ``spec`` of the run, ``inject(loop)`` run once ``at_cycle`` is reached
     (in a thread, so it may block), and ``expect(run) -> problems`` (empty: pass)."""
 
     name: str
@@ -83,6 +85,8 @@ class Fault:
     fast: bool = False
     #: the run may legitimately end the ALTER session early (the arm stopped safely)
     may_stop: bool = False
+    #: the gateway's answered ALTER cycles at which ``inject`` runs
+    at_cycle: int = FAULT_AT_CYCLE
 
 
 WALL = LoopSpec(clock="wall", points=24)
@@ -107,7 +111,10 @@ def matrix() -> list[Fault]:
               expect=stopped_safely(), may_stop=True),
         Fault("emulator killed and restarted (the program runs again)",
               inject=signal("emulator", "kill"), expect=relinked, may_stop=True),
-        Fault("gateway SIGKILL and restart", inject=signal("gateway", "kill"),
+        # killed well past its recording's first second (two rings: a lockstep ring may be
+        # over in one), so "all but the last second" must be in the killed one's recording
+        Fault("gateway SIGKILL and restart", spec=LoopSpec(rings=2),
+              inject=signal("gateway", "kill"), at_cycle=480,
               expect=stopped_safely("REPLY_TIMEOUT"), may_stop=True),
         Fault("Zenoh peer lost (sensor killed)", inject=signal("sensor", "kill"),
               expect=stopped_safely(), may_stop=True),
@@ -162,7 +169,7 @@ def run_fault(fault: Fault, tmp: Path) -> Row:
 
             def go() -> None:
                 try:
-                    if loop.wait_for_alter_cycles(FAULT_AT_CYCLE):
+                    if loop.wait_for_alter_cycles(fault.at_cycle):
                         fault.inject(loop)
                         injected.set()
                 except Exception as exc:
@@ -175,15 +182,12 @@ def run_fault(fault: Fault, tmp: Path) -> Row:
         run = loop.finish()
     why = fault.expect(run) + failures
     if fault.inject is not None and not injected.is_set() and not failures:
-        why.append(f"the fault was never injected (run ended before cycle {FAULT_AT_CYCLE})")
+        why.append(f"the fault was never injected (run ended before cycle {fault.at_cycle})")
     if run.exit_codes.get("gateway") not in (0, None) and "gateway" not in fault.name:
         why.append(f"gateway exited {run.exit_codes['gateway']}")
-    complete = True
-    for path in run.recordings:
-        count, error = plain_read(path) if path.exists() else (0, "missing")
-        if error is not None or count == 0:
-            complete = False
-            why.append(f"{path.name} not readable by the plain mcap reader: {error}")
+    problems = [recording_problem(p, run.must_hold.get(p)) for p in run.recordings]
+    why += [p for p in problems if p]
+    complete = not any(problems)
     capped = any(p.exists() and caps_exceeded(p) for p in run.recordings)
     if capped:
         why.append("a total-offset cap was exceeded")
@@ -221,6 +225,10 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--fast", action="store_true", help="only the rows `make test` runs")
     p.add_argument("--json", type=Path, help="write the rows as JSON to FILE")
     p.add_argument("--doc", type=Path, help="replace the matrix section of FILE (a .md)")
+    p.add_argument("--keep", type=Path, metavar="DIR",
+                   help="run in DIR (created if absent) and keep each row's programs, logs "
+                        "(ROW-NAME.log, a restarted process's ROW-NAME-2.log) and recordings "
+                        "there; by default a temporary folder, removed at the end")  # fmt: skip
     args = p.parse_args(argv)
     faults = [f for f in matrix() if (not args.fast or f.fast)]
     if args.only:
@@ -228,9 +236,14 @@ def main(argv: list[str] | None = None) -> int:
     if not faults:
         p.error("no row matches")
     rows: list[Row] = []
-    with tempfile.TemporaryDirectory(prefix="valter-faults-") as tmp:
+    with contextlib.ExitStack() as stack:
+        if args.keep is not None:
+            args.keep.mkdir(parents=True, exist_ok=True)
+            tmp = args.keep
+        else:
+            tmp = Path(stack.enter_context(tempfile.TemporaryDirectory(prefix="valter-faults-")))
         for fault in faults:
-            row = run_fault(fault, Path(tmp))
+            row = run_fault(fault, tmp)
             print(f"{'pass' if row.passed else 'FAIL'}  {row.fault}  ({row.seconds} s)"
                   + ("" if row.passed else "  " + "; ".join(row.why)),
                   file=sys.stderr, flush=True)  # fmt: skip
