@@ -16,8 +16,10 @@ import pytest
 from cryptography import x509
 
 from valter.bus import config_from_file
-from valter.security import Deployment
+from valter.security import Deployment, KeystoreError
+from valter.security.keystore import load_sample_keys
 from valter.security.pki import common_name
+from valter.security.router_keys import RouterDeployment
 
 ROLES = {"gateway", "emulator", "operator", "sensor.ultrasound.ultrasound0", "sensor.ultrasound.u2"}
 
@@ -199,3 +201,18 @@ def test_docs_list_every_rule_of_the_shipped_template(store: Path) -> None:
         if r["id"] != "put_sensor.ultrasound.ultrasound0"
     }
     assert documented == shipped
+
+
+@pytest.mark.parametrize(
+    ("name", "load"),
+    [
+        ("deployment.json", Deployment.load),
+        ("sample-keys.json", lambda root: load_sample_keys(root / "sample-keys.json")),
+        ("deployment.json", RouterDeployment.load),
+    ],
+)
+def test_a_key_file_nested_too_deeply_is_refused_naming_it(tmp_path: Path, name, load) -> None:
+    # json.loads raises RecursionError on 50k "[": it was a traceback, not a KeystoreError
+    (tmp_path / name).write_text("[" * 50_000)
+    with pytest.raises(KeystoreError, match=name):
+        load(tmp_path)

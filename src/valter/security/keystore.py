@@ -109,7 +109,7 @@ class Deployment:
             raise KeystoreError(
                 f"{root}: no key store ({exc.strerror}); run `valter keys init`"
             ) from None
-        except ValueError as exc:
+        except (ValueError, RecursionError) as exc:  # json nests by recursion
             raise KeystoreError(f"{root / MANIFEST}: not JSON ({exc})") from None
         if not isinstance(data, dict) or data.get("schema") != MANIFEST_SCHEMA:
             raise KeystoreError(f"{root / MANIFEST}: not a {MANIFEST_SCHEMA} manifest")
@@ -240,7 +240,7 @@ def load_sample_keys(path: str | Path) -> dict[str, bytes]:
         data = json.loads(path.read_text())
     except OSError as exc:
         raise KeystoreError(f"sample keys {path}: cannot read ({exc.strerror})") from None
-    except ValueError as exc:
+    except (ValueError, RecursionError) as exc:  # json nests by recursion
         raise KeystoreError(f"sample keys {path}: not JSON ({exc})") from None
     if not isinstance(data, dict) or data.get("schema") != SAMPLE_KEYS_SCHEMA:
         raise KeystoreError(f"sample keys {path}: not a {SAMPLE_KEYS_SCHEMA} file")

@@ -107,7 +107,7 @@ class RouterDeployment:
         root = Path(root)
         try:
             data = json.loads((root / MANIFEST).read_text())
-        except (OSError, ValueError) as exc:
+        except (OSError, ValueError, RecursionError) as exc:  # json nests by recursion
             raise KeystoreError(f"{root / MANIFEST}: no router key store ({exc})") from None
         if not isinstance(data, dict) or data.get("schema") != SCHEMA:
             raise KeystoreError(
