@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import re
 
 import numpy as np
 import pytest
@@ -127,3 +128,21 @@ def test_dict_round_trip_and_errors() -> None:
         Cylinder((0, 0, 0), radius_mm=-1)
     with pytest.raises(ValueError, match="non-zero"):
         Plane((0, 0, 0), (0, 0, 0))
+
+
+@pytest.mark.parametrize(
+    ("data", "needle"),
+    [
+        ({"type": [1]}, "workpiece type [1]"),
+        ({"type": "cylinder", "base_mm": {}}, "base_mm is {}"),
+        ({"type": "cylinder", "base_mm": [0, 0, 0], "axis": [1, 2, "x"]}, "axis is"),
+        ({"type": "cylinder", "base_mm": [0, 0, 0], "radius_mm": "x"}, "radius_mm is 'x'"),
+        ({"type": "cylinder", "base_mm": [0, 0, 0], "height_mm": None}, "height_mm is None"),
+        ({"type": "cylinder", "base_mm": [0, 0, 0], "sound_speed_m_s": [1]}, "sound_speed_m_s"),
+        ({"type": "plane", "point_mm": [0, 0, 0], "normal": [{}]}, "normal is"),
+    ],
+)
+def test_a_value_of_the_wrong_json_type_is_a_value_error_naming_it(data, needle) -> None:
+    # --workpiece of the gateway and the probe: these were TypeError tracebacks
+    with pytest.raises(ValueError, match=re.escape(needle)):
+        workpiece_from_dict(data)

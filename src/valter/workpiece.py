@@ -30,6 +30,7 @@ seen from the top); they move with the part.
 from __future__ import annotations
 
 import math
+import numbers
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -43,10 +44,18 @@ _EPS_MM = 1e-9
 
 
 def _vec3(name: str, value: Sequence[float] | np.ndarray) -> np.ndarray:
-    v = np.asarray(value, dtype=float)
+    try:
+        v = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):  # an object, a string: not numbers
+        v = np.full(0, math.nan)
     if v.shape != (3,) or not np.all(np.isfinite(v)):
         raise ValueError(f"{name} is {value!r}; allowed: three finite numbers")
     return v
+
+
+def _real(value: Any) -> bool:
+    """Whether ``value`` is a real number (a JSON string, list or null is not)."""
+    return isinstance(value, numbers.Real)
 
 
 def _unit(name: str, value: Sequence[float] | np.ndarray) -> np.ndarray:
@@ -96,10 +105,11 @@ class Cylinder:
         self.base_mm = _vec3("base_mm", base_mm)
         self.axis = _unit("axis", axis)
         for name, value in (("radius_mm", radius_mm), ("height_mm", height_mm)):
-            if not (math.isfinite(value) and value > 0):
+            if not (_real(value) and math.isfinite(value) and value > 0):
                 raise ValueError(f"{name} is {value!r}; allowed: a positive length in mm")
         self.radius_mm, self.height_mm = float(radius_mm), float(height_mm)
-        if not (math.isfinite(sound_speed_m_s) and 100.0 <= sound_speed_m_s <= 20_000.0):
+        speed = sound_speed_m_s
+        if not (_real(speed) and math.isfinite(speed) and 100.0 <= speed <= 20_000.0):
             raise ValueError(f"sound_speed_m_s is {sound_speed_m_s!r}; allowed: 100..20000")
         self.sound_speed_m_s = float(sound_speed_m_s)
         self.flaws = tuple(flaws)
@@ -365,7 +375,7 @@ def workpiece_from_dict(data: Mapping[str, Any]) -> Workpiece:
         },
         "plane": {"point_mm", "normal"},
     }
-    if kind not in fields:
+    if not isinstance(kind, str) or kind not in fields:
         raise ValueError(f"workpiece type {kind!r}; allowed: 'cylinder', 'plane'")
     extra = set(data) - fields[kind] - {"type"}
     if extra:
