@@ -140,6 +140,7 @@ def test_dict_round_trip_and_errors() -> None:
         ({"type": "cylinder", "base_mm": [0, 0, 0], "height_mm": None}, "height_mm is None"),
         ({"type": "cylinder", "base_mm": [0, 0, 0], "sound_speed_m_s": [1]}, "sound_speed_m_s"),
         ({"type": "plane", "point_mm": [0, 0, 0], "normal": [{}]}, "normal is"),
+        ({"type": "cylinder", "base_mm": [0, 0, 0], "flaws": [{"type": {}}]}, "flaw {'type': {}}"),
     ],
 )
 def test_a_value_of_the_wrong_json_type_is_a_value_error_naming_it(data, needle) -> None:

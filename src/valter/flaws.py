@@ -183,7 +183,11 @@ _FIELDS = {
 
 def flaw_from_dict(data: Mapping[str, Any]) -> Flaw:
     """A flaw from its JSON form (see the module docstring); ValueError names what is wrong."""
-    if not isinstance(data, Mapping) or data.get("type") not in _FIELDS:
+    if (
+        not isinstance(data, Mapping)
+        or not isinstance(data.get("type"), str)
+        or data["type"] not in _FIELDS
+    ):
         raise ValueError(f"flaw {data!r}; allowed: an object with type {' or '.join(_FIELDS)}")
     kind = data["type"]
     names = _FIELDS[kind]
