@@ -135,6 +135,9 @@ def test_check_reports_an_unreachable_path_and_a_bad_file(tmp_path, capsys):
     (tmp_path / "junk.json").write_text("{not json")
     assert main(["plan", "check", str(tmp_path / "junk.json")]) == 1
     assert "not a planned path" in capsys.readouterr().err
+    (tmp_path / "deep.json").write_text("[" * 50_000)  # was a RecursionError traceback
+    assert main(["plan", "check", str(tmp_path / "deep.json")]) == 1
+    assert "not a planned path" in capsys.readouterr().err
     assert main(["plan", "check", str(tmp_path / "missing.json")]) == 1
     assert math.isfinite(path.speed_percent)
 

@@ -76,7 +76,7 @@ def load_path(file: Path):
         data = json.loads(file.read_text(encoding="utf-8"))
     except OSError as exc:
         raise CliError(f"cannot read {file}: {exc.strerror}", EXIT_PROBLEM) from None
-    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+    except (UnicodeDecodeError, json.JSONDecodeError, RecursionError) as exc:  # deep nesting
         raise CliError(f"{file} is not a planned path (JSON): {exc}", EXIT_PROBLEM) from None
     try:
         return path_from_dict(data)
