@@ -172,3 +172,17 @@ def test_a_flaw_on_a_face_the_scan_does_not_inspect_is_refused(parts) -> None:
         {"type": "flat_bottom_hole", "point_mm": point, "diameter_mm": 6.0, "depth_mm": 1.5}
     )
     assert len(panel.with_flaws([on_top], scanned=top).discs) == 1
+
+
+@pytest.mark.parametrize(
+    ("text", "needle"), [("[" * 50_000, "cannot read its JSON"), ("[]", "not a flaws file")]
+)
+def test_a_bad_flaws_file_is_a_value_error_naming_it(tmp_path, text, needle) -> None:
+    # 50k "[" was a RecursionError traceback of valter cscan --planted
+    from valter.flaws import load_flaws_file
+
+    file = tmp_path / "part.flaws.json"
+    file.write_text(text)
+    with pytest.raises(ValueError, match=needle) as info:
+        load_flaws_file(file)
+    assert str(file) in str(info.value)

@@ -217,7 +217,7 @@ def load_flaws_file(file: Path) -> list[MeshFlatBottomHole]:
 
     try:
         data = json.loads(read_text_file(file))
-    except ValueError as exc:
+    except (ValueError, RecursionError) as exc:  # json nests by recursion
         raise ValueError(f"{file}: cannot read its JSON ({exc})") from None
     if not isinstance(data, dict) or not isinstance(data.get("flaws"), list):
         raise ValueError(f'{file}: not a flaws file; allowed: {{"flaws": [...]}}')
