@@ -177,6 +177,15 @@ def relinked(run: LoopRun) -> list[str]:
     return []
 
 
+def gateway_relinked(run: LoopRun) -> list[str]:
+    """The restarted gateway brought the link up again: the controller saw its STRT
+    (a link restart, or a second link start-up)."""
+    kinds = [e.get("event") for e in run.events]
+    if "link_restarted" in kinds or kinds.count("link_up") >= 2:
+        return []
+    return ["the controller never saw the restarted gateway start the link"]
+
+
 def standoff_held(run: LoopRun) -> list[str]:
     s = run.summary or {}
     rms = s.get("standoff_rms_mm_settled")

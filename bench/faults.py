@@ -32,6 +32,7 @@ from bench.fault_checks import (
     all_of,
     caps_exceeded,
     gateway_did,
+    gateway_relinked,
     no_misses,
     recording_problem,
     recovers,
@@ -115,7 +116,7 @@ def matrix() -> list[Fault]:
         # over in one), so "all but the last second" must be in the killed one's recording
         Fault("gateway SIGKILL and restart", spec=LoopSpec(rings=2),
               inject=signal("gateway", "kill"), at_cycle=480,
-              expect=stopped_safely("REPLY_TIMEOUT"), may_stop=True),
+              expect=all_of(stopped_safely("REPLY_TIMEOUT"), gateway_relinked), may_stop=True),
         Fault("Zenoh peer lost (sensor killed)", inject=signal("sensor", "kill"),
               expect=stopped_safely(), may_stop=True),
         Fault("sensor stale (plugin stopped 2 s, wall clock)", spec=WALL,

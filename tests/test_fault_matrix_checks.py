@@ -2,13 +2,15 @@
 valter's own Recorder and left as a SIGKILL leaves them (flushed, never closed): a killed
 gateway's recording may lose its last second (docs/reliability.md, issue 14), so it must
 hold the cycles answered before that, and an empty one is complete only if the kill came
-within its first second."""
+within its first second. A restarted gateway must also bring the controller's link up
+again."""
 
 from __future__ import annotations
 
 from pathlib import Path
 
-from bench.fault_checks import recording_problem
+from bench.fault_checks import gateway_relinked, recording_problem
+from bench.loop_harness import LoopRun
 from valter.recording import Recorder
 
 CYCLE_SCHEMA = {"type": "object", "properties": {"cycle": {"type": "integer"}}}
@@ -58,3 +60,14 @@ def test_a_missing_or_unreadable_recording_is_named(tmp_path: Path) -> None:
     garbage.write_bytes(b"\x89MCAP0\r\n" + b"\xff" * 64)
     problem = recording_problem(garbage, must_hold=0)
     assert problem is not None and "not readable by the plain mcap reader" in problem
+
+
+def _run(*events: str) -> LoopRun:
+    return LoopRun(None, [{"event": e} for e in events], None, Path("r.mcap"), [], {}, {}, {})
+
+
+def test_a_restarted_gateway_counts_only_once_the_controller_saw_it_start_the_link() -> None:
+    # the first gateway's link, its SIGKILL, the controller's time-out: no new link
+    assert gateway_relinked(_run("link_up", "alter_start", "error")) != []
+    assert gateway_relinked(_run("link_up", "error", "link_restarted")) == []
+    assert gateway_relinked(_run("link_up", "error", "link_up")) == []
