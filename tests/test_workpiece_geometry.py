@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import math
 import re
 
@@ -147,3 +148,20 @@ def test_a_value_of_the_wrong_json_type_is_a_value_error_naming_it(data, needle)
     # --workpiece of the gateway and the probe: these were TypeError tracebacks
     with pytest.raises(ValueError, match=re.escape(needle)):
         workpiece_from_dict(data)
+
+
+@pytest.mark.parametrize(
+    ("text", "words"),
+    [
+        ("{bad", "--workpiece: not valid JSON"),
+        ('{"type": [1]}', "--workpiece: workpiece type [1]"),
+        ("[" * 50_000, "--workpiece: objects or arrays nested too deeply"),  # was a traceback
+    ],
+)
+def test_the_workpiece_flag_of_view_and_ros2_says_what_is_wrong(text, words) -> None:
+    from valter.argv import workpiece_dict
+
+    with pytest.raises(ValueError, match=re.escape(words)):
+        workpiece_dict(text)
+    rod_text = json.dumps(rod().to_dict())
+    assert workpiece_dict(rod_text) == workpiece_from_dict(json.loads(rod_text)).to_dict()

@@ -5,13 +5,15 @@ checked by the same rule (range, unit, finiteness) as the TOML key or payload fi
 sets, and its ``--help`` says what is allowed; :func:`add_record_flags` does it for every
 field of a :class:`~valter.schema.Record`; :func:`join_negative_vectors` lets a vector
 with a negative first component follow its flag; :func:`read_text_file` reads a file named
-on a command line, bounded, and :func:`parse_text` parses what it read.
+on a command line, bounded, and :func:`parse_text` parses what it read;
+:func:`workpiece_dict` reads a ``--workpiece`` cylinder or plane.
 """
 
 from __future__ import annotations
 
 import argparse
 import dataclasses
+import json
 import re
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -169,3 +171,17 @@ def parse_text(
         raise ValueError(f"{source}: not valid {syntax} ({exc})") from None
     except RecursionError:
         raise ValueError(f"{source}: {nests} nested too deeply") from None
+
+
+def workpiece_dict(text: str, flag: str = "--workpiece") -> dict[str, Any]:
+    """The ``to_dict()`` of the cylinder or plane whose JSON ``text`` was given to ``flag``
+    (:func:`valter.workpiece.workpiece_from_dict`); ValueError ``FLAG: ...`` saying what is
+    wrong. (A sensor's ``--workpiece`` also takes ``@FILE`` and mesh parts:
+    :func:`valter.sensors.probe_options.load_workpiece`.)"""
+    from valter.workpiece import workpiece_from_dict
+
+    data = parse_text(text, flag, json.loads, "JSON")
+    try:
+        return workpiece_from_dict(data).to_dict()
+    except ValueError as exc:
+        raise ValueError(f"{flag}: {exc}") from None

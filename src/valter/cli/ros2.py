@@ -141,12 +141,9 @@ def _config(args: argparse.Namespace):  # -> BridgeConfig, ValueError on bad usa
     beam = parse_direction("--beam-tool", args.beam_tool)
     workpiece = None
     if args.workpiece:
-        from valter.workpiece import workpiece_from_dict
+        from valter.argv import workpiece_dict
 
-        try:
-            workpiece = workpiece_from_dict(json.loads(args.workpiece)).to_dict()
-        except (ValueError, TypeError, KeyError) as exc:
-            raise ValueError(f"--workpiece: {exc}") from None
+        workpiece = workpiece_dict(args.workpiece)
     if args.frame_prefix:
         check_ros_name("--frame-prefix", args.frame_prefix.strip("/").replace("/", "_") or "x")
     return BridgeConfig(

@@ -79,13 +79,9 @@ def _loopback(host: str) -> bool:
 def _workpiece(text: str | None) -> dict | None:
     if text is None:
         return None
-    from valter.workpiece import workpiece_from_dict
+    from valter.argv import workpiece_dict
 
-    try:
-        data = json.loads(text)
-        return workpiece_from_dict(data).to_dict()
-    except (ValueError, TypeError, KeyError, AttributeError) as exc:
-        raise ValueError(f"--workpiece: {exc}") from None
+    return workpiece_dict(text)
 
 
 def run(args: argparse.Namespace) -> int:
