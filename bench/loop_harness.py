@@ -110,6 +110,15 @@ class LoopRun:
         return [str(e.get("name")) for e in self.events if e.get("event") == "error"]
 
 
+def run_keys(folder: Path) -> tuple[Path, Path]:
+    """A key store made in ``folder`` for one run: the probe's HMAC key file and the
+    gateway's role folder."""
+    from valter.security.keystore import init_keystore
+
+    keys = init_keystore(folder, ROBOT, ["ultrasound/ultrasound0"])
+    return keys.sample_keys("sensor.ultrasound.ultrasound0"), keys.role_dir("gateway")
+
+
 class Loop:
     """Starts the three processes (and the relay) for ``spec`` in ``tmp``; :meth:`finish`
     waits for the program's end and collects a :class:`LoopRun`. Use as a context manager:
@@ -177,7 +186,12 @@ class Loop:
         if s.relay:
             self.line = FaultyLine(first.get("serial") or serial)
             port = self.line.host_path
-        sensor_keys, gateway_keys = self._keys() if s.signed else ((), ())
+        sensor_keys: tuple[str, ...] = ()
+        gateway_keys: tuple[str, ...] = ()
+        if s.signed:
+            self.sensor_key_file, gateway_store = run_keys(self.tmp / f"{self.name}-keys")
+            sensor_keys = ("--sample-key", str(self.sensor_key_file))
+            gateway_keys = ("--keystore", str(gateway_store))
         self._spawn(
             "sensor",
             [
@@ -201,15 +215,6 @@ class Loop:
             stdout=subprocess.PIPE,
         )  # fmt: skip
         return self
-
-    def _keys(self) -> tuple[tuple[str, ...], tuple[str, ...]]:
-        """The probe's and the gateway's key arguments, from a key store made for this run."""
-        from valter.security.keystore import init_keystore
-
-        keys = init_keystore(self.tmp / f"{self.name}-keys", ROBOT, ["ultrasound/ultrasound0"])
-        sensor = keys.sample_keys("sensor.ultrasound.ultrasound0")
-        self.sensor_key_file = sensor
-        return ("--sample-key", str(sensor)), ("--keystore", str(keys.role_dir("gateway")))
 
     def _listen(self) -> None:
         """The harness's own Zenoh session, listening before the probe and the gateway start

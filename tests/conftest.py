@@ -8,6 +8,8 @@ from pathlib import Path
 
 import pytest
 
+from tests.gateway_process_rig import rig  # noqa: F401 (the gateway process tests' fixture)
+
 
 @pytest.fixture(scope="session")
 def demo_run(tmp_path_factory) -> Path:

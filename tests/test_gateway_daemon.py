@@ -1,33 +1,29 @@
 """The real ``valter-gateway`` process against a scripted controller on a pty (the shared
-codec's Link on the master side) and real Zenoh sessions on loopback."""
+codec's Link on the master side) and real Zenoh sessions on loopback (the rig:
+tests/gateway_process_rig.py)."""
 
 from __future__ import annotations
 
 import json
-import os
-import pty
-import select
 import signal
-import subprocess
-import sys
 import time
-import tty
-from collections.abc import Callable
-from pathlib import Path
 
 import pytest
 
 from gateway.timing_log import read_timing_log
-from tests.program_pose import program_pose
+from tests.gateway_process_rig import (
+    Sensor,
+    edited_copy,
+    gateway_and_sensor,
+    gateway_up,
+    replay,
+    stop_gateway,
+)
 from valter.bus import (
     CycleState,
     LatestSubscriber,
     cycle_key,
-    free_port,
-    loopback_config,
-    open_session,
     query_json,
-    sensor_key,
     status_key,
 )
 from valter.bus.payloads import UltrasoundSample
@@ -40,198 +36,8 @@ from valter.protocol import (
     EndReason,
     Error,
     ErrorCode,
-    Link,
-    LinkUp,
-    MessageReceived,
-    decode,
 )
-from valter.recording import Recorder, Recording, read_recording
-
-REPORT, Q = program_pose(5)
-
-
-class Controller:
-    """The controller end of the line: a pty master driven by the shared Link."""
-
-    def __init__(self, link_path: Path) -> None:
-        self.link_path = link_path
-        self.open()
-
-    def open(self) -> None:
-        self.master, slave = pty.openpty()
-        tty.setraw(self.master)
-        tty.setraw(slave)
-        self.slave_fd = slave
-        if self.link_path.is_symlink():
-            self.link_path.unlink()
-        self.link_path.symlink_to(os.ttyname(slave))
-        self.link = Link(rep_timeout=0.056)
-        self.link.start(time.monotonic())
-        self.inbox: list = []
-
-    def close(self) -> None:
-        os.close(self.master)
-        os.close(self.slave_fd)
-
-    def pump(self, timeout: float = 0.02, corrupt: bool = False) -> list:
-        events: list = []
-        self._write(corrupt)
-        r, _, _ = select.select([self.master], [], [], timeout)
-        if r:
-            try:
-                events += self.link.receive(os.read(self.master, 4096), time.monotonic())
-            except OSError:
-                return events
-        events += self.link.tick(time.monotonic())
-        self._write(False)
-        return events
-
-    def _write(self, corrupt: bool) -> None:
-        wire = self.link.data_to_send()
-        if wire:
-            if corrupt:
-                wire = wire[:-1] + bytes([wire[-1] ^ 0xFF])
-            os.write(self.master, wire)
-
-    def wait_up(self, timeout: float = 20.0) -> None:
-        end = time.monotonic() + timeout
-        while time.monotonic() < end:
-            if any(isinstance(e, LinkUp) for e in self.pump(0.05)):
-                return
-        raise AssertionError("the gateway never brought the link up")
-
-    def send(self, message, corrupt: bool = False) -> None:
-        self.link.send(message.encode(), time.monotonic())
-        self._write(corrupt)
-
-    def start_alter(self, mode: int = 3) -> None:
-        self.send(AlterStart(AlterMode(mode)))
-        self.send(REPORT)
-
-    def request(self, cycle: int, corrupt: bool = False, timeout: float = 2.0) -> AlterData:
-        first = (2 * cycle) % 6
-        joints = tuple(Q[(first + i) % 6] for i in range(2))
-        self.send(CycleRequest(cycle, first_joint=first, joints=joints), corrupt)
-        end = time.monotonic() + timeout
-        while time.monotonic() < end:
-            reply = None
-            for e in self.pump(0.01):  # the whole batch: an ERROR may follow the reply
-                if isinstance(e, MessageReceived):
-                    msg = decode(e.payload)
-                    if reply is None and isinstance(msg, AlterData):
-                        reply = msg
-                    else:
-                        self.inbox.append(msg)
-            if reply is not None:
-                return reply
-        raise AssertionError(f"no ALTER_DATA for cycle {cycle}")
-
-    def collect(self, seconds: float) -> list:
-        """Messages received since the last call (those seen by :meth:`request` too)."""
-        out, end = self.inbox, time.monotonic() + seconds
-        self.inbox = []
-        while time.monotonic() < end:
-            out += [decode(e.payload) for e in self.pump(0.01) if isinstance(e, MessageReceived)]
-        return out
-
-
-class Sensor:
-    """A Zenoh publisher of ultrasound samples on the gateway's sensor key."""
-
-    def __init__(self, port: int) -> None:
-        self.session = open_session(loopback_config(None, [port]))
-        self.key = sensor_key("puma", "ultrasound", "ultrasound0")
-        self.pub = self.session.declare_publisher(self.key)
-        self.seq = 0
-
-    def sample(self, standoff: float, *, cycle: int | None = None, mono_ns: int | None = None):
-        self.seq += 1
-        s = UltrasoundSample(
-            robot="puma", id="ultrasound0", seq=self.seq, stamp_ns=time.time_ns(),
-            mono_ns=time.monotonic_ns() if mono_ns is None else mono_ns, cycle=cycle,
-            echo=True, standoff_mm=standoff, tof_us=2e3 * standoff / 1480, amplitude=1.0,
-            tilt_deg=(0.0, 0.0), incidence_deg=0.0, sound_speed_m_s=1480.0,
-        )  # fmt: skip
-        self.pub.put(s.encode())
-
-    def raw(self, data: bytes) -> None:
-        self.pub.put(data)
-
-    def close(self) -> None:
-        self.session.close()
-
-
-@pytest.fixture
-def rig(tmp_path):
-    zport = free_port()
-    controller = Controller(tmp_path / "serial")
-    record = tmp_path / "run.mcap"
-    procs = []
-
-    def start(*extra: str) -> subprocess.Popen:
-        proc = subprocess.Popen(
-            [
-                sys.executable, "-m", "gateway.cli", "--port", str(controller.link_path),
-                "--listen", f"tcp/127.0.0.1:{zport}", "--record", str(record),
-                "--json-summary", "--reopen-max-s", "0.2", *extra,
-            ],
-            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-        )  # fmt: skip
-        procs.append(proc)
-        return proc
-
-    yield controller, start, zport, record
-    for proc in procs:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait()
-    controller.close()
-
-
-def gateway_up(rig, *extra: str) -> subprocess.Popen:
-    """The gateway started with ``extra``, its link up with the rig's controller."""
-    controller, start, _zport, _record = rig
-    gateway = start(*extra)
-    controller.wait_up()
-    return gateway
-
-
-def gateway_and_sensor(rig, *extra: str) -> tuple[subprocess.Popen, Sensor]:
-    """:func:`gateway_up`, and a :class:`Sensor` on its Zenoh port given 0.5 s to reach it
-    (the Zenoh link between the two sessions)."""
-    gateway = gateway_up(rig, *extra)
-    sensor = Sensor(rig[2])  # on the rig's Zenoh port
-    time.sleep(0.5)
-    return gateway, sensor
-
-
-def replay(record: Path, *flags: str) -> subprocess.CompletedProcess[str]:
-    """``valter-gateway --replay RECORD FLAGS``, run to its end."""
-    return subprocess.run(
-        [sys.executable, "-m", "gateway.cli", "--replay", str(record), *flags],
-        capture_output=True, text=True, timeout=120,
-    )  # fmt: skip
-
-
-def edited_copy(source: Recording, dest: Path, edit: Callable[[str, dict], dict | None]) -> Path:
-    """``source`` written again at ``dest``: its schemas, and each message at its log time
-    with the data ``edit(topic, data)`` returns (None: the message is left out)."""
-    with Recorder(dest) as out:
-        for topic, schema in source.schemas.items():
-            out.register(topic, schema)
-        for m in source.messages:
-            data = edit(m.topic, m.data)
-            if data is not None:
-                out.write(m.topic, data, log_time_ns=m.log_time_ns)
-    return dest
-
-
-def _stop(proc: subprocess.Popen, signalled: bool = False) -> tuple[int, dict]:
-    if not signalled:
-        proc.send_signal(signal.SIGTERM)
-    out, err = proc.communicate(timeout=20)
-    lines = [line for line in out.splitlines() if line.startswith("{")]
-    return proc.returncode, (json.loads(lines[-1]) if lines else {"stderr": err})
+from valter.recording import read_recording
 
 
 def test_wall_clock_session_recovery_shutdown_and_replay(rig):
@@ -277,7 +83,7 @@ def test_wall_clock_session_recovery_shutdown_and_replay(rig):
         assert any(isinstance(m, AlterEnd) and m.reason is EndReason.HOST_REQUEST for m in seen)
         controller.send(AlterEnd(109, EndReason.HOST_REQUEST))
         controller.pump()
-        code, summary = _stop(gateway, signalled=True)
+        code, summary = stop_gateway(gateway, signalled=True)
     finally:
         sensor.close()
     assert code == 0, summary
@@ -329,7 +135,7 @@ def test_bad_sensor_data_holds_then_ends_alter(rig):
         else:
             ends = [m for m in controller.collect(0.5) if isinstance(m, AlterEnd)]
         assert ends and ends[0].reason is EndReason.HOST_REQUEST
-        code, summary = _stop(gateway)
+        code, summary = stop_gateway(gateway)
     finally:
         sensor.close()
     assert code == 0
@@ -375,7 +181,7 @@ def test_host_fault_on_data_loss(rig):
         if errors:
             break
     assert errors and errors[0].code is ErrorCode.HOST_FAULT
-    code, summary = _stop(gateway)
+    code, summary = stop_gateway(gateway)
     assert code == 0 and summary["cycles"] >= 4
 
 
@@ -391,7 +197,7 @@ def test_replay_reports_the_first_difference(rig, tmp_path, field, value):
     controller.start_alter(mode=3)
     for cycle in range(10):
         controller.request(cycle)
-    assert _stop(gateway)[0] == 0
+    assert stop_gateway(gateway)[0] == 0
     source = read_recording(record)
     assert field in source.schemas["/gateway/correction"]["properties"]
 
@@ -415,5 +221,5 @@ def test_a_version_1_controller_is_refused_and_named(rig):  # VER-3
     assert errors == [Error(4, ErrorCode.VERSION, 2)]
     controller.send(CycleRequest(4))
     assert not [m for m in controller.collect(0.5) if isinstance(m, AlterData)]
-    proc_code, summary = _stop(gateway)
+    proc_code, summary = stop_gateway(gateway)
     assert proc_code == 0 and summary["sessions"] == 0 and summary["cycles"] == 0

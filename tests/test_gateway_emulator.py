@@ -16,7 +16,7 @@ from pathlib import Path
 
 import pytest
 
-from tests.test_gateway_daemon import replay
+from tests.gateway_process_rig import replay
 from valter.bus import free_port
 from valter.paths import Cylinder, circles_program
 from valter.recording import read_recording

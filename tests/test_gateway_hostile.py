@@ -13,14 +13,13 @@ import time
 
 import zenoh
 
-from tests.test_gateway_daemon import (  # noqa: F401 (rig: a fixture)
+from tests.gateway_process_rig import (
     Sensor,
-    _stop,
     edited_copy,
     gateway_and_sensor,
     gateway_up,
     replay,
-    rig,
+    stop_gateway,
 )
 from valter.bus import query_json, sensor_key, status_key
 from valter.protocol import AlterEnd, CycleRequest, EndReason, Error, ErrorCode, Status
@@ -45,7 +44,7 @@ def _ended(controller) -> bool:
     return any(isinstance(m, AlterEnd) for m in controller.collect(0.0))
 
 
-def test_a_sample_from_the_future_never_disables_the_data_age_watchdog(rig):  # noqa: F811
+def test_a_sample_from_the_future_never_disables_the_data_age_watchdog(rig):
     controller, _start, _zport, _record = rig
     gateway, sensor = gateway_and_sensor(rig, "--max-age-ms", "100", "--hold-limit-ms", "300")
     try:
@@ -64,14 +63,14 @@ def test_a_sample_from_the_future_never_disables_the_data_age_watchdog(rig):  # 
                 raise AssertionError(f"session {session}: ALTER went on without sensor data")
             controller.send(AlterEnd(cycle, EndReason.HOST_REQUEST))
             controller.collect(0.3)
-        code, summary = _stop(gateway)
+        code, summary = stop_gateway(gateway)
     finally:
         sensor.close()
     assert code == 0 and summary["samples_rejected"]["future"] >= 1
 
 
 def test_nested_and_oversized_payloads_stop_no_bookkeeping_and_replay_counts_replies(
-    rig,  # noqa: F811
+    rig,
     tmp_path,
 ):
     controller, _start, _zport, record = rig
@@ -85,7 +84,7 @@ def test_nested_and_oversized_payloads_stop_no_bookkeeping_and_replay_counts_rep
             sensor.sample(21.0)
             time.sleep(0.01)
             controller.request(cycle)
-        code, summary = _stop(gateway)
+        code, summary = stop_gateway(gateway)
     finally:
         sensor.close()
     assert code == 0, summary
@@ -104,7 +103,7 @@ def test_nested_and_oversized_payloads_stop_no_bookkeeping_and_replay_counts_rep
 
 
 def test_a_flood_of_unknown_ids_and_bad_samples_is_counted_not_logged_or_recorded(
-    rig,  # noqa: F811
+    rig,
 ):
     controller, _start, _zport, record = rig
     gateway, sensor = gateway_and_sensor(rig, "--max-age-ms", "2000")
@@ -152,7 +151,7 @@ def test_a_flood_of_unknown_ids_and_bad_samples_is_counted_not_logged_or_recorde
     assert len(rejected) + summary["samples_rejected_unrecorded"] == malformed
 
 
-def test_status_answers_its_own_key_fresh_and_refuses_floods(rig):  # noqa: F811
+def test_status_answers_its_own_key_fresh_and_refuses_floods(rig):
     controller, _start, _zport, _record = rig
     gateway, sensor = gateway_and_sensor(rig)
     key = status_key("puma")
@@ -186,7 +185,7 @@ def test_status_answers_its_own_key_fresh_and_refuses_floods(rig):  # noqa: F811
             controller.request(cycle)
         stop.set()
         thread.join()
-        code, summary = _stop(gateway)
+        code, summary = stop_gateway(gateway)
     finally:
         sensor.close()
     assert code == 0 and summary["cycles"] == 40
@@ -194,7 +193,7 @@ def test_status_answers_its_own_key_fresh_and_refuses_floods(rig):  # noqa: F811
     assert queries["rate_limited"] > 0 and queries["wildcard"] >= 2 and queries["refused"] >= 2
 
 
-def test_misses_are_counted_as_the_controller_counted_them(rig):  # noqa: F811
+def test_misses_are_counted_as_the_controller_counted_them(rig):
     """protocols/val2-alter.md 3.9: a host that stops answering after cycle 9 (lead 1,
     timeout 4): requests 11-14 carry REPLY_MISSED, the fifth miss stops the arm with
     ERROR REPLY_TIMEOUT arg 5; the controller counted 5 misses, and they reach the
@@ -213,7 +212,7 @@ def test_misses_are_counted_as_the_controller_counted_them(rig):  # noqa: F811
     link.send(AlterEnd(14, EndReason.ERROR).encode(), now)
     controller._write(False)
     controller.collect(0.5)
-    code, summary = _stop(gateway)
+    code, summary = stop_gateway(gateway)
     assert code == 0
     assert summary["misses"] == 5, summary
     assert summary["misses_seen_by_controller"] == {
@@ -287,11 +286,11 @@ def test_after_sigstop_the_summary_counts_what_the_controller_counted(tmp_path):
     assert summary["misses"] == counted, (summary["misses_seen_by_controller"], counted)
 
 
-def test_a_session_that_starts_in_the_same_read_as_the_last_one_ends_is_answered(rig):  # noqa: F811
+def test_a_session_that_starts_in_the_same_read_as_the_last_one_ends_is_answered(rig):
     """Back-to-back sessions (wt/conf at 4 ms): ALTER_END, ALTER_START and the
     LOCATION_REPORT of the next session in one write; the next session's requests are
     answered."""
-    from tests.test_gateway_daemon import REPORT
+    from tests.gateway_process_rig import REPORT
     from valter.protocol import AlterMode, AlterStart
 
     controller, _start, _zport, _record = rig
@@ -306,5 +305,5 @@ def test_a_session_that_starts_in_the_same_read_as_the_last_one_ends_is_answered
     controller._write(False)
     for cycle in range(5):
         assert controller.request(cycle).cycle == cycle
-    code, summary = _stop(gateway)
+    code, summary = stop_gateway(gateway)
     assert code == 0 and summary["cycles"] == 10 and summary["sessions"] >= 1

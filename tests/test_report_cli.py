@@ -10,7 +10,7 @@ import time
 
 import pytest
 
-from tests.test_gateway_daemon import Controller, Sensor
+from tests.gateway_process_rig import Controller, Sensor
 from valter.bus import free_port
 
 
