@@ -195,6 +195,7 @@ def run(args: argparse.Namespace) -> int:
         return 1
     finally:
         line.close()
+    report.notes += role.notes()
     stalls = role.stalls.summary()
     report.figures["host_stalls"] = {
         "count": stalls.count,

@@ -55,25 +55,33 @@ class ControllerRole(ControllerVerdicts, ControllerProbes, Suite):
         self.on_message = self._on_message
         self.next_cycle = 0
         self.dups_before_probes = 0  # out-of-sequence messages seen in the clean sessions
+        self.not_reached = "the run never reached it"  # the reason of each NOT-RUN check
 
     # --- the run -------------------------------------------------------------------------
 
     def run(self) -> None:
         with self.stalls:
-            if not self.startup(10.0):
-                return
-            self.run_for(0.2)
-            for i, first in enumerate(FIRST_CYCLES):
-                self._session(i, first, self.cycles)
-            self.dups_before_probes = len(self.peer.log.duplicates)
-            self._judge_clean()
-            if self.wants("session"):
-                self._version_probe()
-            if self.wants("link") or self.wants("session"):
-                while len(self.sessions) < PROBE_SESSION:
-                    self._session(len(self.sessions), None, 4)  # (only without the probe)
-                self._session(PROBE_SESSION, None, PROBE_CYCLES, probe=True)
-            self._restart()
+            try:
+                self._run()
+            finally:
+                self.fill_not_run(self.not_reached)
+
+    def _run(self) -> None:
+        if not self.startup(10.0):
+            self.not_reached = "the link never started (LNK-3)" + self.rate_hint()
+            return
+        self.run_for(0.2)
+        for i, first in enumerate(FIRST_CYCLES):
+            self._session(i, first, self.cycles)
+        self.dups_before_probes = len(self.peer.log.duplicates)
+        self._judge_clean()
+        if self.wants("session"):
+            self._version_probe()
+        if self.wants("link") or self.wants("session"):
+            while len(self.sessions) < PROBE_SESSION:
+                self._session(len(self.sessions), None, 4)  # (only without the probe)
+            self._session(PROBE_SESSION, None, PROBE_CYCLES, probe=True)
+        self._restart()
 
     def _wait_until(self, t: float) -> None:
         while (left := t - self.line.now()) > 0:
@@ -108,11 +116,21 @@ class ControllerRole(ControllerVerdicts, ControllerProbes, Suite):
         for i in range(count):
             cycle = (first + i) & 0xFFFF
             self._wait_until(boundary)
+            if s.host_end is not None:
+                break
             self._request(s, cycle, boundary, i)
             boundary += t
         self._wait_until(boundary)
-        last = (first + count - 1) & 0xFFFF
-        if probe:
+        last = (first + len(s.cycles) - 1) & 0xFFFF
+        if s.host_end is not None:  # SES-5: at the next boundary, ALTER_END HOST_REQUEST
+            self.peer.hold_acks = False
+            self.send(AlterEnd(last, EndReason.HOST_REQUEST))
+            self.send(self._report(last))
+            if probe:
+                self.not_reached = (
+                    f"the host ended the probe session with ALTER_END at cycle {s.host_end[0]}"
+                )
+        elif probe:
             self._probe_tail(s, last, boundary)
         else:
             self.send(AlterEnd(last, EndReason.PROGRAM))
@@ -154,6 +172,9 @@ class ControllerRole(ControllerVerdicts, ControllerProbes, Suite):
                 c.replies.append((msg, rec.first, rec.last))
         elif msg is None and rec.payload[:1] == b"\x11":
             self.stray.append((f"undecodable ALTER_DATA: {rec.error}", rec.last))
+        elif isinstance(msg, AlterEnd) and self.session is not None:
+            if self.session.host_end is None:
+                self.session.host_end = (msg.cycle, rec.last)
         else:
             self.outside.append(rec)
 

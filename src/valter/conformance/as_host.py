@@ -57,21 +57,32 @@ class HostRole(SessionVerdicts, ProbeVerdicts, IdleLinkChecks, Suite):
         self.later: list[tuple[float, object]] = []  # (when, message) replies sent late
         self.on_message = self._on_message
         self.problems: dict[str, list[str]] = defaultdict(list)
+        self.excused: dict[str, list[str]] = defaultdict(list)  # problems this machine caused
+        self.stop_reason = ""  # why the program stopped early, when the suite knows
         self.dups_before_probes = 0  # out-of-sequence messages seen before any probe
         self.versions: list[int] = []  # the version of each ALTER_START (17 bytes: 1)
+        self.not_reached = "the run never reached it"  # the reason of each NOT-RUN check
 
     # --- the run -------------------------------------------------------------------------
 
     def run(self) -> None:
         with self.stalls:
-            if not self.startup(5.0):
-                return
-            self._sessions()
-            self.dups_before_probes = len(self.peer.log.duplicates)
-            self._judge_reps()
-            self._judge_sessions()
-            self._idle_link_checks()
-            self._restart_check()
+            try:
+                self._run()
+            finally:
+                skip = ("timeout",) if self.last == "version" else ("version_end",)
+                self.fill_not_run(self.not_reached, skip)
+
+    def _run(self) -> None:
+        if not self.startup(5.0):
+            self.not_reached = "the link never started (LNK-3)" + self.rate_hint()
+            return
+        self._sessions()
+        self.dups_before_probes = len(self.peer.log.duplicates)
+        self._judge_reps()
+        self._judge_sessions()
+        self._idle_link_checks()
+        self._restart_check()
 
     def _judge_reps(self) -> None:
         """LNK-14: no REP during the sessions, unless the suite itself acknowledged late
@@ -157,6 +168,7 @@ class HostRole(SessionVerdicts, ProbeVerdicts, IdleLinkChecks, Suite):
                 )
         elif isinstance(msg, CycleRequest):
             s.requests.append((msg, rec.first, rec.last))
+            s.reads.append((rec.read, rec.chain))
             self._answer(s, len(s.requests) - 1, msg)
         elif isinstance(msg, LocationReport):
             if s.end is not None:
@@ -164,6 +176,7 @@ class HostRole(SessionVerdicts, ProbeVerdicts, IdleLinkChecks, Suite):
                 self._close()
             elif not s.requests and s.report is None:
                 s.report, s.t_report = msg, rec.last
+                s.report_times = (rec.first, rec.read, rec.chain)
         elif isinstance(msg, AlterEnd):
             s.end, s.t_end = msg, rec.last
         elif isinstance(msg, Error):
@@ -177,7 +190,8 @@ class HostRole(SessionVerdicts, ProbeVerdicts, IdleLinkChecks, Suite):
         first = int.from_bytes(payload[15:17], "little")
         self.peer.send(struct.pack("<BHBh", 0x05, first, VERSION_ERROR, 2))
         self.problems["alter_start"].append(
-            f"ALTER_START of protocol version {version} ({len(payload)} bytes) refused"
+            f"ALTER_START of protocol version {version} ({len(payload)} bytes) refused with "
+            "ERROR VERSION (VER-3)"
         )
 
     def _close(self) -> None:

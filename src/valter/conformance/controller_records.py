@@ -34,3 +34,6 @@ class Session:
     cycles: list[Cycle] = field(default_factory=list)
     t_end: float = 0.0
     probe: bool = False
+    #: the host's ALTER_END (its cycle, the line time of its last byte): the suite ends
+    #: the session at the next boundary (SES-5)
+    host_end: tuple[int, float] | None = None

@@ -134,11 +134,25 @@ class ControllerVerdicts:
             not limits,
             "; ".join(limits[:3]) or "within the announced limits",
         )
+        ended = [
+            f"session {s.index + 1}: the host ended it with ALTER_END (cycle {s.host_end[0]}) "
+            f"after {len(s.cycles)} of {self.cycles} requests"
+            for s in clean
+            if s.host_end is not None
+        ]
+        whole = [s for s in clean if s.host_end is None and len(s.cycles) == self.cycles]
         self.check(
-            "sessions",
+            "host_sessions",
             "session",
-            len(clean) == 5 and all(s.cycles for s in clean),
-            f"{len(clean)} sessions of {self.cycles} cycles, back to back",
+            len(whole) == 5,
+            f"{len(whole)} of 5 sessions of {self.cycles} cycles answered to the end, back to "
+            "back"
+            + (
+                f"; {'; '.join(ended[:3])}: a host under test must answer every request of "
+                "the session (SES-3, CYC-9), not end it (give it what it needs to answer)"
+                if ended
+                else ""
+            ),
         )
         wraps = [c for s in clean for c in s.cycles if c.cycle in (0, 255, 65535)]
         answered = all(c.replies for c in wraps)

@@ -27,7 +27,8 @@ class ProbeVerdicts:
         s = self._probe_session("probes")
         if s is None:
             for name in ("duplicate_reply", "bad_cycle", "late_reply", "step_limit", "host_end"):
-                self.check(name, "session", None, "the probe session (6th) never started")
+                why = f" ({self.stop_reason})" if self.stop_reason else ""
+                self.check(name, "session", None, f"the probe session (6th) never started{why}")
             return
         lead = s.start.reply_lead
         errors = [e for e, _ in s.errors]
@@ -86,7 +87,8 @@ class ProbeVerdicts:
     def _judge_version(self) -> None:
         s = self._probe_session("version")
         if s is None:
-            self.check("version_end", "session", None, "the last session never started")
+            why = f" ({self.stop_reason})" if self.stop_reason else ""
+            self.check("version_end", "session", None, f"the last session never started{why}")
             return
         errors = [p for p in s.raw_errors if len(p) == 6 and p[3] == VERSION_ERROR]
         args = [int.from_bytes(p[4:6], "little", signed=True) for p in errors]
@@ -106,7 +108,8 @@ class ProbeVerdicts:
             return
         s = self._probe_session("timeout")
         if s is None:
-            self.check("timeout", "session", None, "the time-out session (7th) never started")
+            why = f" ({self.stop_reason})" if self.stop_reason else ""
+            self.check("timeout", "session", None, f"the time-out session (7th) never started{why}")
             return
         tmo, lead = s.start.timeout_cycles, s.start.reply_lead
         flagged = [i for i, (r, _, _) in enumerate(s.requests) if r.status & Status.REPLY_MISSED]

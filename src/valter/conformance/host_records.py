@@ -21,6 +21,10 @@ class Session:
     report: LocationReport | None = None  # the one after ALTER_START
     t_report: float = 0.0  # its last byte at the host (Q of TIM-6)
     requests: list[tuple[CycleRequest, float, float]] = field(default_factory=list)
+    #: (read, chain) of each request (Received.read, .chain); (first, read, chain) of the
+    #: report
+    reads: list[tuple[float, float]] = field(default_factory=list)
+    report_times: tuple[float, float, float] = (0.0, 0.0, 0.0)
     reply_end: dict[int, Tx] = field(default_factory=dict)  # request index -> reply
     end: AlterEnd | None = None
     t_end: float = 0.0
@@ -28,6 +32,8 @@ class Session:
     errors: list[tuple[Error, float]] = field(default_factory=list)
     raw_errors: list[bytes] = field(default_factory=list)  # every ERROR payload
     host_end_sent: int | None = None  # request index at which we sent ALTER_END
+    #: why a time-out that ended this session was this machine's doing ("": it was not)
+    spoiled: str = ""
 
     @property
     def cycle_s(self) -> float:

@@ -11,10 +11,12 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from valter.conformance.host_records import Session
+from valter.conformance.program import SESSIONS
 from valter.conformance.report import Verdict
 from valter.conformance.rules import ACK_DELAY_S
 from valter.protocol.messages import (
     EndReason,
+    ErrorCode,
     Status,
 )
 from valter.protocol.timing import CONTROLLER_GUARD_S
@@ -24,6 +26,11 @@ from valter.protocol.timing import CONTROLLER_GUARD_S
 #: deadline at 19200 baud
 GRID_TOLERANCE_S = 0.005
 BOUNDARY_ERROR_S = GRID_TOLERANCE_S  # how far the reconstructed boundary grid may be off
+#: why a clean session's cycle was missed: this machine stalled, the suite's own reply was
+#: late (both the suite's), the controller's request reached the line late, an on-time
+#: reply counted as missed (both the controller's: they fail CYC-3)
+MISS_CAUSES = ("host_stall", "suite_late", "request_late", "controller")
+SUITES_CAUSES = ("host_stall", "suite_late")
 
 
 @dataclass
@@ -47,13 +54,9 @@ class SessionVerdicts:
                 refused = "; ".join(self.problems["alter_start"])
                 self.check("version", "session", False, f"{refused}: {why}")
                 why = f"{why} ({refused})"
-            for name, area in (
-                ("alter_start", "session"),
-                ("requests", "session"),
-                ("no_miss", "timing"),
-                ("request_grid", "timing"),
-            ):
-                self.check(name, area, False, why)
+            else:
+                why += ": is program conform running on the controller?"
+            self.not_reached = f"no session ran: {why}{self.rate_hint()}"
             return
         timing = _Timing()
         for s in sessions:
@@ -91,7 +94,9 @@ class SessionVerdicts:
         if b0 is None or s.report is None:
             return
         earliest = s.t_report + ACK_DELAY_S + 8 * byte_s
-        if b0 < earliest - BOUNDARY_ERROR_S:
+        first, read, chain = s.report_times  # the report stamped late by our own stall
+        own = self.own_delay(s.t_start - 0.005, first, read, chain)
+        if b0 < earliest - BOUNDARY_ERROR_S - own:
             timing.first_late.append(
                 f"{tag}: first request's boundary {1e3 * (earliest - b0):.1f} ms before "
                 "the start-up messages and the host's ACK could have cleared the line"
@@ -108,7 +113,7 @@ class SessionVerdicts:
             # the start-up messages must have cleared the line by its boundary
             prev_end = self._line_busy_until(first) if i else boundary
             allowed = max(boundary, prev_end) + byte_s + GRID_TOLERANCE_S
-            if first - allowed > self.stall_time(boundary - 0.005, first):
+            if first - allowed > self.own_delay(boundary - 0.005, first, *s.reads[i]):
                 late_ms = 1e3 * (first - boundary - byte_s)
                 text = f"{tag}: request of cycle {req.cycle} started {late_ms:.1f} ms late"
                 (timing.grid_late if i else timing.first_late).append(text)
@@ -137,13 +142,20 @@ class SessionVerdicts:
                 "back_to_back", "session", ok, f"ALTER_START {1e3 * gap:.0f} ms after ALTER_END"
             )
         else:
-            self.check("back_to_back", "session", False, "fewer than two sessions seen")
-        self.check(
-            "sessions",
-            "session",
-            len(complete) >= 5,
-            f"{len(complete)} of 5 clean sessions complete",
-        )
+            why = self.stop_reason or "the program ran fewer than two sessions"
+            self.check("back_to_back", "session", None, f"not reached: {why}")
+        spoiled = [s for s in clean if s.spoiled]
+        broken = [s for s in clean if s not in complete and not s.spoiled]
+        planned = SESSIONS.count("clean")
+        detail = f"{len(complete)} of {planned} clean sessions complete"
+        if spoiled:
+            detail += f"; {spoiled[0].spoiled}"
+        if len(clean) < planned:
+            detail += f"; {planned - len(clean)} never ran"
+        ok = True if len(complete) >= planned else False if broken else None
+        result = self.check("sessions", "session", ok, detail)
+        if result is not None and ok is None and spoiled:
+            result.verdict = Verdict.STALLED
         self.check(
             "cycle_wrap",
             "session",
@@ -167,10 +179,8 @@ class SessionVerdicts:
             or f"{sum(len(s.requests) for s in self.sessions)} requests on the grid",
         )
         missed = timing.missed
-        causes = {
-            c: [t for k, t in missed if k == c] for c in ("stall", "request-late", "controller")
-        }
-        blamed = causes["request-late"] + causes["controller"]
+        causes = {c: [t for k, t in missed if k == c] for c in MISS_CAUSES}
+        blamed = causes["request_late"] + causes["controller"]
         counts = ", ".join(f"{len(v)} {k}" for k, v in causes.items() if v)
         detail = "; ".join(blamed[:3]) or "no cycle missed by the controller's doing"
         if counts:
@@ -183,7 +193,7 @@ class SessionVerdicts:
             misses=len(missed),
             **{f"miss_{k}": len(v) for k, v in causes.items()},
         )
-        if result is not None and causes["stall"] and not blamed:
+        if result is not None and not blamed and (causes["host_stall"] or causes["suite_late"]):
             result.verdict = Verdict.STALLED
         if timing.latencies:
             ms = np.array(timing.latencies) * 1e3
@@ -200,10 +210,11 @@ class SessionVerdicts:
         return lasts[k - 1] if k else 0.0
 
     def _miss_cause(self, s: Session, i: int, tag: str, byte_s: float) -> tuple[str, str]:
-        """Why request ``i`` of a clean session carries REPLY_MISSED: ``stall`` (the host
-        stalled, or the suite itself answered late), ``request-late`` (the request the reply
-        answered reached the line late: the controller's schedule), ``controller`` (an
-        on-time reply counted as missed)."""
+        """Why boundary ``i`` of a clean session counted a miss (one of
+        :data:`MISS_CAUSES`, and a sentence): ``host_stall`` (this machine stalled),
+        ``suite_late`` (the suite itself answered late), ``request_late`` (the request the
+        reply answered reached the line late: the controller's schedule), ``controller``
+        (an on-time reply counted as missed)."""
         j = i - s.start.reply_lead
         req_j, first_j, _ = s.requests[j]
         boundary_j = s.boundary(j, byte_s)
@@ -212,27 +223,53 @@ class SessionVerdicts:
         due = boundary - CONTROLLER_GUARD_S
         tx = s.reply_end.get(j)
         end = None if tx is None else tx.last
-        cycle = s.requests[i][0].cycle
+        cycle = (s.start.first_cycle + i) & 0xFFFF  # request i may not exist (a time-out)
         window = (first_j - s.cycle_s, boundary + s.cycle_s)
         request_late = first_j - (boundary_j + byte_s + GRID_TOLERANCE_S)
-        if request_late > self.stall_time(boundary_j - 0.005, first_j):
+        if request_late > self.own_delay(boundary_j - 0.005, first_j, *s.reads[j]):
             late = 1e3 * (first_j - boundary_j - byte_s)
-            return "request-late", (
+            return "request_late", (
                 f"{tag}: cycle {cycle} missed: request {req_j.cycle} reached the line "
                 f"{late:.1f} ms after its boundary"
             )
         if self.stalled(*window):
-            return "stall", f"{tag}: cycle {cycle} missed during a host stall"
+            return "host_stall", f"{tag}: cycle {cycle} missed during a host stall"
         if end is None or end > due:
-            return "stall", f"{tag}: cycle {cycle} missed: the suite answered late (machine loaded)"
+            return "suite_late", (
+                f"{tag}: cycle {cycle} missed: the suite answered late (machine loaded)"
+            )
         return "controller", (
             f"{tag}: cycle {cycle} flagged REPLY_MISSED although the reply to cycle "
             f"{req_j.cycle} was on the line {1e3 * (due - end):.1f} ms before it was due"
         )
 
+    def _spoiled(self, s: Session, tag: str) -> str:
+        """Why a clean session that ended in REPLY_TIMEOUT was this machine's doing: each of
+        the timeout_cycles + 1 misses that ended it was the suite's (a stall of this
+        machine, or its own reply late); "" when it did not end so, or a miss was the
+        controller's."""
+        if s.end is None or s.end.reason is not EndReason.ERROR:
+            return ""
+        if not any(e.code is ErrorCode.REPLY_TIMEOUT for e, _ in s.errors):
+            return ""
+        n, lead, tmo = len(s.requests), s.start.reply_lead, s.start.timeout_cycles
+        misses = [i for i in range(n - tmo, n + 1) if i >= lead]
+        causes = {self._miss_cause(s, i, tag, self.line.byte_s)[0] for i in misses}
+        if not misses or not causes <= set(SUITES_CAUSES):
+            return ""
+        return (
+            f"{tag} ended by REPLY_TIMEOUT after {len(misses)} misses this machine caused "
+            f"({', '.join(sorted(causes))})"
+        )
+
     def _judge_end(self, s: Session, tag: str) -> None:
         if s.end is None:
             self.problems["alter_end"].append(f"{tag}: no ALTER_END")
+            return
+        s.spoiled = self._spoiled(s, tag)
+        if s.spoiled:  # the time-out stops the program: later sessions never run
+            self.excused["alter_end"].append(s.spoiled)
+            self.stop_reason = f"the program stopped: {s.spoiled}"
             return
         last = s.requests[-1][0].cycle if s.requests else None
         if s.end.reason is not EndReason.PROGRAM or s.end.cycle != last or not s.final_report:
@@ -243,5 +280,10 @@ class SessionVerdicts:
             )
 
     def _aggregate(self, name: str, area: str) -> None:
-        problems = self.problems.get(name, [])
-        self.check(name, area, not problems, "; ".join(problems[:3]) or "as specified")
+        """One verdict over the problems found; STALLED when the only ones were this
+        machine's doing (``excused``)."""
+        problems, excused = self.problems.get(name, []), self.excused.get(name, [])
+        detail = "; ".join((problems or excused)[:3]) or "as specified"
+        result = self.check(name, area, not problems, detail)
+        if result is not None and not problems and excused:
+            result.verdict = Verdict.STALLED

@@ -46,6 +46,12 @@ class Rx:
     item: DataFrame | ControlFrame | MaintenanceFrame | FrameError
     first: float
     last: float
+    #: when the first byte was read, and when the run of back-to-back stamps it belongs to
+    #: began (a read that found the modelled line idle): ``first - read`` is how long the
+    #: model held it behind bytes read with or before it, the suite's own doing when that
+    #: run began with a read after this process stalled
+    read: float = 0.0
+    chain: float = 0.0
 
 
 @dataclass(slots=True)
@@ -88,8 +94,12 @@ class Line:
         self.framer = Framer(max_data=max_data)
         self._tx: deque[tuple[float, bytes, Tx]] = deque()  # (start, bytes, frame) to write
         self._tx_cursor = 0.0  # when the last queued byte is off the line
-        self._stamps: deque[float] = deque(maxlen=HISTORY)
-        self._last_stamp = 0.0
+        self._stamps: deque[tuple[float, float, float]] = deque(maxlen=HISTORY)  # Rx times
+        self._last_stamp = self._chain = 0.0
+        #: (bytes - 1, read time of the last byte - of the first) of frames read in pieces:
+        #: how fast a paced device really sends (:meth:`device_baud`)
+        self.spans: deque[tuple[int, float]] = deque(maxlen=200)
+        self.frames = self.frame_errors = 0
         self.sent_bytes = 0
         self.received_bytes = 0
 
@@ -166,22 +176,42 @@ class Line:
         framer = self.framer
         self.received_bytes += len(data)
         for i in range(len(data)):
+            if t_read >= self._last_stamp + byte_s:
+                self._chain = t_read
             stamp = max(t_read, self._last_stamp + byte_s)
             self._last_stamp = stamp
-            stamps.append(stamp)
+            stamps.append((stamp, t_read, self._chain))
             for item in framer.feed(data[i : i + 1]):
-                out.append(Rx(item, self._first_stamp(item), stamp))
+                first, read, chain = self._first(item)
+                out.append(Rx(item, first, stamp, read, chain))
+                if isinstance(item, FrameError):
+                    self.frame_errors += 1
+                    continue
+                self.frames += 1
+                length = self._length(item)
+                if length >= 8 and t_read > read:
+                    self.spans.append((length - 1, t_read - read))
         return out
 
-    def _first_stamp(self, item: object) -> float:
+    @staticmethod
+    def _length(item: object) -> int:
         if isinstance(item, ControlFrame):
-            length = 8
-        elif isinstance(item, DataFrame | MaintenanceFrame):
-            length = 10 + len(item.data)
-        else:
-            length = 1
+            return 8
+        if isinstance(item, DataFrame | MaintenanceFrame):
+            return 10 + len(item.data)
+        return 1
+
+    def _first(self, item: object) -> tuple[float, float, float]:
         stamps = self._stamps
-        return stamps[max(0, len(stamps) - length)]
+        return stamps[max(0, len(stamps) - self._length(item))]
+
+    def device_baud(self) -> float | None:
+        """The rate the device's frames really arrive at (baud, 10 bits a byte), from the
+        frames read in pieces (a paced writer's): None with fewer than 5 of them."""
+        if len(self.spans) < 5:
+            return None
+        per_byte = sorted(span / n for n, span in self.spans)
+        return 10.0 / per_byte[len(per_byte) // 2]
 
     def close(self) -> None:
         self.port.close()

@@ -38,6 +38,8 @@ class Delivered:
     num: int
     first: float
     last: float
+    read: float = 0.0  # when its first byte was read (Rx.read), and Rx.chain
+    chain: float = 0.0
 
 
 @dataclass(slots=True)
@@ -231,7 +233,7 @@ class Peer:
         self._owed.append(rx.last)
         if self._ack_due is None:
             self._ack_due = self.line.now() + self.ack_delay
-        return Delivered(item.data, item.num, rx.first, rx.last)
+        return Delivered(item.data, item.num, rx.first, rx.last, rx.read, rx.chain)
 
     def _control(self, frame: ControlFrame) -> None:
         kind = frame.type

@@ -47,6 +47,7 @@ class Report:
     baud: int
     results: list[CheckResult] = field(default_factory=list)
     figures: dict[str, object] = field(default_factory=dict)
+    notes: list[str] = field(default_factory=list)  # what may explain the verdicts
 
     def add(self, result: CheckResult) -> CheckResult:
         self.results.append(result)
@@ -81,27 +82,29 @@ class Report:
                 "exit_code": self.exit_code(),
                 "counts": self.counts(),
                 "figures": self.figures,
+                "notes": self.notes,
                 "results": results,
             }
         )
 
     def table(self) -> str:
-        rows = [("verdict", "rule", "area", "check", "detail")]
+        rows = [("verdict", "rule", "area", "check", "title", "detail")]
         for r in self.results:
             mark = r.verdict.value.upper() + ("" if r.required else " (info)")
-            rows.append((mark, r.rule, r.area, r.title, r.detail))
-        widths = [max(len(row[i]) for row in rows) for i in range(4)]
+            rows.append((mark, r.rule, r.area, r.check, r.title, r.detail))
+        widths = [max(len(row[i]) for row in rows) for i in range(5)]
         lines = []
         for row in rows:
-            head = "  ".join(cell.ljust(w) for cell, w in zip(row[:4], widths, strict=True))
-            lines.append(f"{head}  {row[4]}".rstrip())
+            head = "  ".join(cell.ljust(w) for cell, w in zip(row[:5], widths, strict=True))
+            lines.append(f"{head}  {row[5]}".rstrip())
         counts = self.counts()
         lines.append(
             f"{len(self.results)} checks: {counts['pass']} passed, {counts['fail']} failed, "
             f"{counts['stalled']} stalled (host paused), {counts['not-run']} not run"
         )
         for r in self.failures():
-            lines.append(f"FAILED {r.rule}: {r.title}: {r.detail}")
+            lines.append(f"FAILED {r.rule} {r.check}: {r.title}: {r.detail}")
+        lines += [f"NOTE: {note}" for note in self.notes]
         return "\n".join(lines)
 
     def junit(self) -> str:

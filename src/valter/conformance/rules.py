@@ -10,7 +10,7 @@ from valter.protocol.timing import ACK_DELAY_S
 #: ERROR code VERSION (VER-3, VER-4), judged from the bytes (a v1 peer sends what it likes)
 VERSION_ERROR = int(ErrorCode.VERSION)
 
-__all__ = ["ACK_DELAY_S", "RULES", "VERSION_ERROR", "rule", "title"]
+__all__ = ["ACK_DELAY_S", "RULES", "VERSION_ERROR", "area", "checks_of", "rule", "title"]
 
 RULES: dict[str, tuple[str, str]] = {
     # link (DDCMP)
@@ -52,12 +52,85 @@ RULES: dict[str, tuple[str, str]] = {
     "host_limits": ("LIM-5", "the host's increments stay within the announced limits"),
     "back_to_back": ("SES-12", "ALTOFF directly followed by ALTON: no miss, a clean session"),
     "sessions": ("SES-2", "five back-to-back sessions, each complete"),
+    "host_sessions": (
+        "SES-3",
+        "five back-to-back sessions answered to the end, none ended by the host",
+    ),
     # timing
     "request_grid": ("TIM-3", "each CYCLE_REQUEST is queued at its boundary"),
     "first_request": ("TIM-6", "the first request comes after the start-up messages cleared"),
     "no_miss": ("CYC-3", "no on-time reply counted as a miss (start-up included, SES-12)"),
     "reply_deadline": ("TIM-4", "each reply on the line before its due boundary less g"),
 }
+
+
+LINK_CHECKS = frozenset(list(RULES)[: list(RULES).index("alter_start")])
+TIMING_CHECKS = frozenset(("request_grid", "first_request", "no_miss", "reply_deadline"))
+
+#: the ``--role`` (the device under test) each check runs in, as protocols/conformance.md
+#: section 5 lists them; every check of the role appears in each report (NOT-RUN when the
+#: run never reached it)
+ROLES: dict[str, tuple[str, ...]] = (
+    {check: ("controller", "host") for check in RULES}
+    | {
+        check: ("controller",)
+        for check in (
+            "duplicate_ack",
+            "rep_spurious",
+            "alter_start",
+            "version",
+            "version_end",
+            "requests",
+            "alter_end",
+            "duplicate_reply",
+            "bad_cycle",
+            "late_reply",
+            "timeout",
+            "host_end",
+            "not_active",
+            "protocol_error",
+            "host_error",
+            "misdirected",
+            "location_query",
+            "step_limit",
+            "back_to_back",
+            "sessions",
+            "request_grid",
+            "first_request",
+            "no_miss",
+        )
+    }
+    | {
+        check: ("host",)
+        for check in (
+            "version_refused",
+            "echo",
+            "reply_once",
+            "host_stops",
+            "host_quiet",
+            "host_limits",
+            "host_sessions",
+            "reply_deadline",
+        )
+    }
+)
+
+
+def area(check: str) -> str:
+    """The check's area: ``link``, ``session`` or ``timing`` (``--only AREA``)."""
+    return "link" if check in LINK_CHECKS else "timing" if check in TIMING_CHECKS else "session"
+
+
+def checks_of(role: str) -> list[str]:
+    """The checks that run with ``--role role`` (the device under test), in RULES order."""
+    return [check for check in RULES if role in ROLES[check]]
+
+
+def informational(check: str, role: str) -> bool:
+    """Whether the check does not count for the exit code: ``seq_wrap`` (the run's length
+    decides it) and, with ``--role controller``, ``cycle_wrap`` (the controller chooses its
+    cycle numbers)."""
+    return check == "seq_wrap" or (check == "cycle_wrap" and role == "controller")
 
 
 def rule(check: str) -> str:

@@ -10,12 +10,14 @@ from dataclasses import dataclass
 from valter.conformance.line import Line, Rx, Tx
 from valter.conformance.peer import Delivered, Peer
 from valter.conformance.report import CheckResult, Report, Verdict
-from valter.conformance.rules import rule, title
+from valter.conformance.rules import area, checks_of, informational, rule, title
 from valter.protocol.ddcmp import ControlFrame, ControlType
 from valter.protocol.messages import Message, MessageError, decode
 from valter.stall import StallMonitor
 
 AREAS = ("link", "session", "timing")
+#: the rates a device might be set to by mistake (PHY-2 allows 9600, 19200, 38400)
+COMMON_RATES = (1200, 2400, 4800, 9600, 19200, 38400, 57600, 115200)
 
 
 @dataclass(frozen=True, slots=True)
@@ -28,6 +30,8 @@ class Received:
     first: float
     last: float
     error: str = ""
+    read: float = 0.0  # when its first byte was read, and the start of its run of stamps
+    chain: float = 0.0  # (valter.conformance.line.Rx.read and .chain)
 
 
 class Suite:
@@ -92,6 +96,16 @@ class Suite:
             print(f"{verdict.value:8} {result.rule:7} {result.title}: {detail}", file=sys.stderr)
         return self.report.add(result)
 
+    def fill_not_run(self, reason: str, skip: tuple[str, ...] = ()) -> None:
+        """Record every check of this role the run did not reach as NOT-RUN with ``reason``,
+        so that each report lists the same checks (``skip``: those that do not apply to
+        this run's options)."""
+        done = {r.check for r in self.report.results}
+        for name in checks_of(self.role):
+            if name not in done and name not in skip:
+                required = not informational(name, self.role)
+                self.check(name, area(name), None, reason, required=required)
+
     def stalled(self, t0: float, t1: float) -> bool:
         """Whether the stall monitor saw any stall during [t0, t1] (monotonic s)."""
         return bool(self.stalls.stalls_between(int(t0 * 1e9), int(t1 * 1e9)))
@@ -104,6 +118,67 @@ class Suite:
             (min(s.end_ns, hi) - max(s.start_ns, lo)) / 1e9
             for s in self.stalls.stalls_between(lo, hi)
         )
+
+    def rate_note(self) -> str:
+        """A sentence naming the likely cause when the device's frames arrive at another
+        rate than ``--baud`` (measured on frames read in pieces) or when nothing it sent
+        framed (what a rate mismatch on a real UART gives); "" when neither."""
+        line = self.line
+        if not line.byte_s:
+            return ""
+        if line.received_bytes >= 64 and line.frames == 0:
+            return (
+                f"{line.received_bytes} bytes received but no valid frame ({line.frame_errors} "
+                f"framing errors): is the device set to --baud {line.baud} as well (PHY-2)?"
+            )
+        baud = line.device_baud()
+        if baud is None:
+            return ""
+        near = min(COMMON_RATES, key=lambda r: abs(r - baud) / r)
+        if near == line.baud or abs(baud - near) / near > 0.25:
+            return ""
+        return (
+            f"the device's frames arrive at about {baud:.0f} baud ({near}?) but the suite runs "
+            f"at {line.baud}: set the same rate on both ends (PHY-2); the timing checks judge "
+            "the device at the suite's rate"
+        )
+
+    def notes(self) -> list[str]:
+        """What may explain the verdicts, for the end of the report: a rate mismatch
+        (:meth:`rate_note`); a device on this machine (a pty) failing timing checks, whose
+        own lateness on a loaded machine the suite cannot see (protocols/conformance.md
+        section 1: give it real-time priority too)."""
+        out = [note] if (note := self.rate_note()) else []
+        timing = [r.rule for r in self.report.failures() if r.area == "timing"]
+        if timing and str(self.line.path).startswith("/dev/pts/"):
+            stalls = self.stalls.summary()
+            out.append(
+                f"{', '.join(sorted(set(timing)))} failed against a device on this machine (a "
+                f"pty): a process on the normal scheduler of a loaded machine starts its cycles "
+                f"late, which the suite cannot tell from a slow device (its own stall monitor "
+                f"saw {stalls.count} pauses, worst {1e3 * stalls.worst_s:.1f} ms); run the "
+                "device with real-time priority too (--realtime-priority of valter-emulator or "
+                "valter-gateway) or "
+                "on a quiet machine"
+            )
+        return out
+
+    def rate_hint(self) -> str:
+        """:meth:`rate_note` as a clause to append to a detail ("" when there is none)."""
+        note = self.rate_note()
+        return f"; {note}" if note else ""
+
+    def own_delay(self, t0: float, first: float, read: float, chain: float) -> float:
+        """How much of the lateness of a frame from the device (``first``: the line time of
+        its first byte; ``read``, ``chain``: see :class:`Received`) this process caused
+        since ``t0`` (s): the time it was stalled before reading it, plus, when the run of
+        stamps it belongs to began with the first read after a stall, the time the line
+        model then held it behind the backlog (the bytes that waited unread during the
+        stall are stamped one after another from the moment they were read)."""
+        delay = self.stall_time(t0, read)
+        if self.stalled(chain - 0.005, chain):
+            delay += max(0.0, first - read)
+        return delay
 
     # --- traffic -------------------------------------------------------------------------
 
@@ -120,7 +195,16 @@ class Suite:
                     message, error = decode(item.payload), ""
                 except MessageError as exc:
                     message, error = None, str(exc)
-                rec = Received(message, item.payload, item.num, item.first, item.last, error)
+                rec = Received(
+                    message,
+                    item.payload,
+                    item.num,
+                    item.first,
+                    item.last,
+                    error,
+                    item.read,
+                    item.chain,
+                )
                 self.inbox.append(rec)
                 got.append(rec)
                 if self.on_message is not None:
