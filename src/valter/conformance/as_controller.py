@@ -64,6 +64,7 @@ class ControllerRole(ControllerVerdicts, ControllerProbes, Suite):
             try:
                 self._run()
             finally:
+                self.check_rate()
                 self.fill_not_run(self.not_reached)
 
     def _run(self) -> None:

@@ -70,6 +70,7 @@ class HostRole(SessionVerdicts, ProbeVerdicts, IdleLinkChecks, Suite):
             try:
                 self._run()
             finally:
+                self.check_rate()
                 skip = ("timeout",) if self.last == "version" else ("version_end",)
                 self.fill_not_run(self.not_reached, skip)
 

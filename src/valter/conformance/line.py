@@ -21,6 +21,7 @@ import select
 import time
 from collections import deque
 from dataclasses import dataclass
+from itertools import islice
 from pathlib import Path
 
 from valter.line import LineError, PtyLine, open_line
@@ -96,8 +97,8 @@ class Line:
         self._tx_cursor = 0.0  # when the last queued byte is off the line
         self._stamps: deque[tuple[float, float, float]] = deque(maxlen=HISTORY)  # Rx times
         self._last_stamp = self._chain = 0.0
-        #: (bytes - 1, read time of the last byte - of the first) of frames read in pieces:
-        #: how fast a paced device really sends (:meth:`device_baud`)
+        #: (bytes after the first piece, read time of the last piece - of the first) of
+        #: frames read in pieces: how fast a paced device really sends (:meth:`device_baud`)
         self.spans: deque[tuple[int, float]] = deque(maxlen=200)
         self.frames = self.frame_errors = 0
         self.sent_bytes = 0
@@ -188,9 +189,10 @@ class Line:
                     self.frame_errors += 1
                     continue
                 self.frames += 1
-                length = self._length(item)
-                if length >= 8 and t_read > read:
-                    self.spans.append((length - 1, t_read - read))
+                if t_read > read:  # read in pieces: the bytes after the first piece
+                    length = self._length(item)
+                    later = sum(r > read for _, r, _ in islice(reversed(stamps), length))
+                    self.spans.append((later, t_read - read))
         return out
 
     @staticmethod

@@ -13,7 +13,8 @@ VERSION_ERROR = int(ErrorCode.VERSION)
 __all__ = ["ACK_DELAY_S", "RULES", "VERSION_ERROR", "area", "checks_of", "rule", "title"]
 
 RULES: dict[str, tuple[str, str]] = {
-    # link (DDCMP)
+    # link (DDCMP) and the line
+    "line_rate": ("PHY-2", "the device's frames arrive at the rate of --baud"),
     "startup": ("LNK-3", "link start-up: our STRT answered by STACK, our STACK by ACK"),
     "restart": ("LNK-8", "STRT while running restarts the link; numbering starts at 1"),
     "sequence": ("LNK-9", "data messages numbered R + 1: none out of sequence unprovoked"),

@@ -119,6 +119,23 @@ class Suite:
             for s in self.stalls.stalls_between(lo, hi)
         )
 
+    def check_rate(self) -> None:
+        """PHY-2: the device at the suite's rate, judged on what came (:meth:`rate_note`);
+        informational when it cannot be measured (an unpaced writer: its frames come
+        whole; or ``--no-pacing``)."""
+        line = self.line
+        note = self.rate_note()
+        baud = line.device_baud()
+        if note:
+            self.check("line_rate", "link", False, note)
+        elif baud is None or not line.byte_s:
+            why = "unpaced line" if not line.byte_s else "the device's frames came whole"
+            self.check("line_rate", "link", None, f"not measurable: {why}", required=False)
+        else:
+            self.check(
+                "line_rate", "link", True, f"frames arrive at about {baud:.0f} baud ({line.baud})"
+            )
+
     def rate_note(self) -> str:
         """A sentence naming the likely cause when the device's frames arrive at another
         rate than ``--baud`` (measured on frames read in pieces) or when nothing it sent
@@ -144,11 +161,11 @@ class Suite:
         )
 
     def notes(self) -> list[str]:
-        """What may explain the verdicts, for the end of the report: a rate mismatch
-        (:meth:`rate_note`); a device on this machine (a pty) failing timing checks, whose
+        """What may explain the verdicts, for the end of the report: a device on this
+        machine (a pty) failing timing checks, whose
         own lateness on a loaded machine the suite cannot see (protocols/conformance.md
         section 1: give it real-time priority too)."""
-        out = [note] if (note := self.rate_note()) else []
+        out = []
         timing = [r.rule for r in self.report.failures() if r.area == "timing"]
         if timing and str(self.line.path).startswith("/dev/pts/"):
             stalls = self.stalls.summary()
