@@ -125,7 +125,8 @@ def test_the_emulator_passes_at_each_rate(tmp_path, baud):
     assert checks["back_to_back"]["verdict"] in ("pass", "stalled")
     assert checks["sessions"]["verdict"] == "pass"
     assert checks["no_miss"]["figures"]["miss_controller"] == 0
-    assert checks["no_miss"]["figures"]["miss_request-late"] == 0
+    assert checks["no_miss"]["figures"]["miss_request_late"] == 0
+    assert checks["line_rate"]["verdict"] == "pass", checks["line_rate"]  # PHY-2, same rate
 
 
 @pytest.mark.parametrize(

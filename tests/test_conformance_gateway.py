@@ -57,6 +57,8 @@ def run_against_gateway(tmp_path, baud: int, *extra: str) -> tuple[dict, dict]:
             "--baud",
             str(baud),
             "--no-correct",
+            "--hold-limit-ms",  # conformance.md section 3: no ALTER_END for want of samples
+            "600000",
             *realtime(50),
             "--listen",
             f"tcp/127.0.0.1:{free_port()}",
@@ -105,7 +107,7 @@ def test_the_gateway_passes_at_each_rate(tmp_path, baud):
     assert not failed, (failed, gateway.get("host_stalls"))
     assert result["exit_code"] in (0, 3) or explained
     checks = {r["check"]: r for r in result["results"]}
-    assert checks["sessions"]["verdict"] == "pass"  # five back-to-back sessions
+    assert checks["host_sessions"]["verdict"] == "pass"  # five, each answered to its end
     assert observed["reply_first_ms"]["p50"] < observed["host_deadline_ms"]
     if baud == 19200:
         assert checks["seq_wrap"]["verdict"] == "pass"

@@ -5,17 +5,24 @@ vendor's controller), run the suite with --junit, read the exit code and the JUn
 from __future__ import annotations
 
 import json
+import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 from xml.etree import ElementTree as ET
+
+from tests.scheduling import realtime
+from valter.conformance.rules import checks_of
 
 VALTER = [sys.executable, "-m", "valter.cli"]
 EMULATOR = [sys.executable, "-m", "emulator.cli"]
 ROOT = Path(__file__).resolve().parent.parent
 
 
-def vendor_run(tmp_path, *emulator_flags: str) -> tuple[int, ET.Element, str]:
+def vendor_run(tmp_path, *emulator_flags: str, pause_s: float = 0.0) -> tuple[int, ET.Element, str]:
+    """The guide's commands; ``pause_s``: SIGSTOP the suite that long, 4 s into its run
+    (inside the third session, the 3.5 s one), as a paused test PC would."""
     program = tmp_path / "conform.v2"
     printed = subprocess.run(
         [*VALTER, "conformance", "--print-program"], capture_output=True, text=True, check=True
@@ -34,6 +41,7 @@ def vendor_run(tmp_path, *emulator_flags: str) -> tuple[int, ET.Element, str]:
             str(program),
             "--execute",
             "conform",
+            *realtime(51),  # section 1: a device on the same PC gets real-time priority too
             *emulator_flags,
         ],
         stdout=subprocess.PIPE,
@@ -43,7 +51,7 @@ def vendor_run(tmp_path, *emulator_flags: str) -> tuple[int, ET.Element, str]:
     try:
         port = json.loads(controller.stdout.readline())["serial"]  # "its first stdout line"
         junit = tmp_path / "conf.xml"
-        done = subprocess.run(
+        suite = subprocess.Popen(
             [
                 *VALTER,
                 "conformance",
@@ -55,23 +63,35 @@ def vendor_run(tmp_path, *emulator_flags: str) -> tuple[int, ET.Element, str]:
                 "38400",
                 "--junit",
                 str(junit),
+                *realtime(50),
             ],
-            capture_output=True,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
             text=True,
-            timeout=240,
         )
+        if pause_s:
+            time.sleep(4.0)
+            suite.send_signal(signal.SIGSTOP)
+            time.sleep(pause_s)
+            suite.send_signal(signal.SIGCONT)
+        out, _ = suite.communicate(timeout=240)
     finally:
         controller.terminate()
         controller.wait(10)
         controller.stdout.close()
-    return done.returncode, ET.parse(junit).getroot(), done.stdout
+    return suite.returncode, ET.parse(junit).getroot(), out
 
 
 def test_every_verdict_names_a_rule_of_the_spec_and_the_exit_code_matches(tmp_path):
-    code, suite, table = vendor_run(tmp_path)
+    # the test PC pauses 300 ms mid-run (README: "reports a paused machine as inconclusive
+    # (exit 3) rather than as a failure"); the controller may time out (CYC-5 stops the
+    # program), and every check is still listed (section 4)
+    code, suite, table = vendor_run(tmp_path, pause_s=0.3)
     spec = (ROOT / "protocols" / "val2-alter.md").read_text()
     cases = list(suite.iter("testcase"))
     assert cases and int(suite.get("tests")) == len(cases)
+    assert len(cases) == len(checks_of("controller")) - 1, table  # all but version_end
+    assert code == 3 and "STALLED" in table and "FAILED" not in table, table
     for case in cases:  # "rule: the rule of protocols/val2-alter.md the check verifies"
         rule = case.get("name").split()[0]
         assert f"**{rule}**" in spec, rule
