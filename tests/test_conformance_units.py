@@ -370,3 +370,62 @@ def test_a_device_at_another_rate_is_named(tmp_path):
     (check,) = role.report.results
     assert check.check == "line_rate" and check.rule == "PHY-2"
     assert check.verdict is Verdict.FAIL and "19200" in check.detail, check.detail
+
+
+def _timed_out(role, *, suite_stalled: bool):
+    """A clean session of 20 requests on the 28 ms grid that the controller ended with
+    ERROR REPLY_TIMEOUT (timeout_cycles 3: misses at boundaries 17-20). ``suite_stalled``:
+    this machine stalled from boundary 16 on and the suite sent no reply to requests
+    16-19; otherwise every reply was on the line in time (the controller's miscount)."""
+    from valter.conformance.as_controller import READY_JOINTS, READY_LOCATION
+    from valter.conformance.host_records import Session
+    from valter.conformance.line import Tx
+    from valter.protocol import AlterEnd, EndReason, Error, ErrorCode, LocationReport, Status
+    from valter.stall import Stall
+
+    tb, t, t0 = role.line.byte_s, 0.028, 100.0
+    s = Session(0, "clean", AlterStart(AlterMode(3), first_cycle=0), t_start=t0 - 0.06)
+    s.report, s.t_report = LocationReport(0, *READY_LOCATION, READY_JOINTS), t0 - 0.05
+    s.report_times = (t0 - 0.06, t0 - 0.06, t0 - 0.06)
+    for i in range(20):
+        first = t0 + i * t + tb
+        status = Status.MOVING | (Status.REPLY_MISSED if i >= 17 else 0)
+        s.requests.append((CycleRequest(i, status), first, first + 18 * tb))
+        s.reads.append((first, first))
+        if not (suite_stalled and i >= 16):
+            s.reply_end[i] = Tx(first + 40 * tb)
+    end = t0 + 20 * t + 0.001
+    s.errors.append((Error(20, ErrorCode.REPLY_TIMEOUT, 4), end))
+    s.end, s.t_end, s.final_report = AlterEnd(19, EndReason.ERROR), end, True
+    if suite_stalled:
+        role.stalls._ring.append(Stall(int((t0 + 16 * t + 0.002) * 1e9), int((end + 0.3) * 1e9)))
+    role.sessions.append(s)
+
+
+@pytest.mark.parametrize("suite_stalled", [True, False])
+def test_a_time_out_this_machine_caused_is_stalled_not_failed(tmp_path, suite_stalled):
+    """conformance.md section 2: when this machine stalls long enough for the controller to
+    time out during a clean session, SES-4 and SES-2 are STALLED (the sessions after it
+    never run: NOT-RUN), not FAIL; the same time-out with every reply on time is the
+    controller's (FAIL)."""
+    from valter.conformance.as_host import HostRole
+
+    line = Line(38400, pty_link=tmp_path / "l")
+    try:
+        role = HostRole(line, Report("controller", "x", 38400))
+        _timed_out(role, suite_stalled=suite_stalled)
+        role.versions.append(2)
+        role._judge_sessions()
+    finally:
+        line.close()
+    got = {r.check: r for r in role.report.results}
+    if suite_stalled:
+        for name in ("alter_end", "sessions", "no_miss"):
+            assert got[name].verdict is Verdict.STALLED, got[name]
+        assert "this machine caused" in got["sessions"].detail
+        assert got["timeout"].verdict is Verdict.NOT_RUN  # the program stopped
+        assert "the program stopped" in got["timeout"].detail
+        assert not role.report.failures(), role.report.failures()
+    else:
+        failed = {r.check for r in role.report.failures()}
+        assert {"alter_end", "sessions", "no_miss"} <= failed, failed
