@@ -7,7 +7,11 @@ sessions the suite answers, probes and lets time out. ``--role host``: the suite
 controller against the host under test (valter-gateway or anyone's): five back-to-back
 sessions at the announced cycle, a probe session, a link restart. Both directions are held
 to the wire time of the rate (8N1). Each check cites its spec rule; a check during which
-this machine stalled (valter.stall) is reported as ``stalled``, not as a failure.
+this machine stalled (valter.stall) is reported as ``stalled``, not as a failure; every
+check of the role is listed, one the run never reached as ``not-run`` with the reason.
+Both ends must run at the same --baud (the check line_rate names a mismatch it measures).
+A device on this same machine (valter-emulator, valter-gateway) needs --realtime-priority
+as well: the suite cannot see another process starved on a loaded machine.
 protocols/conformance.md explains every check and how to read a failure.
 
 Exit codes: 0 every required check passed; 1 a required check failed (the table and the

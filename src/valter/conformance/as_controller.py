@@ -183,7 +183,9 @@ class ControllerRole(ControllerVerdicts, ControllerProbes, Suite):
 
     def measure(self, cycles: int) -> dict:
         """Benchmarks: start the link, run one session of ``cycles`` requests, end it;
-        returns the controller-observed figures (see :meth:`observe`)."""
+        returns the controller-observed figures (see :meth:`observe`), over the requests
+        sent (``host_ended_at``: the cycle of the host's ALTER_END if it ended the session
+        early, SES-5)."""
         with self.stalls:
             if not self.startup(30.0):
                 raise RuntimeError("the host under test did not start the link")
@@ -191,7 +193,9 @@ class ControllerRole(ControllerVerdicts, ControllerProbes, Suite):
             self._session(0, 0, cycles)
             self.run_for(0.2)
         seen = self.observe(self.sessions)
-        figures = seen.figures(cycles, self.budget)
+        s = self.sessions[0]
+        figures = seen.figures(len(s.cycles), self.budget)  # fewer when the host ended it
+        figures["host_ended_at"] = None if s.host_end is None else s.host_end[0]
         figures["host_stalls"] = self.stalls.summary().count
         return figures
 
