@@ -53,8 +53,12 @@ def test_junit_names_the_rule_of_each_failure():
     cases = suite.findall("testcase")
     assert cases[1].find("failure").get("message").startswith("CYC-1")
     assert cases[2].find("skipped").get("message").startswith("stalled")
+    report.notes.append("a note")
     table = report.table()
-    assert "FAILED CYC-1" in table and "1 stalled" in table
+    assert "FAILED CYC-1 requests: requests: d" in table and "1 stalled" in table
+    assert table.splitlines()[0].split()[:5] == ["verdict", "rule", "area", "check", "title"]
+    assert table.splitlines()[-1] == "NOTE: a note"
+    assert json.loads(report.to_json())["notes"] == ["a note"]
 
 
 def test_received_bytes_are_stamped_at_line_speed(tmp_path):
