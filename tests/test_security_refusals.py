@@ -99,6 +99,47 @@ def test_a_reworded_refusal_is_counted_as_unrecognised_not_as_nothing() -> None:
     assert "is not authorized" in snap["unrecognised_example"]
 
 
+#: lines Zenoh 1.10.2 wrote on the refusal targets in a normal run (a gateway with the
+#: mutual-TLS and the user/password configs of `valter keys init` letting a sensor in),
+#: verbatim but for the link description's tail
+BENIGN_LINES = [
+    "2026-12-16T05:14:08.025525Z DEBUG ThreadId(01) zenoh::net::routing::interceptor::"
+    "access_control: Access control is enabled",
+    "2026-12-16T05:14:08.627536Z DEBUG acc-0 ThreadId(05) zenoh_transport::unicast::"
+    "establishment::accept: New transport link accepted from 6ce78766599622e0748170f4c533c8be"
+    " to 8f1792636f1c30d3d1ccb5b915419056: TransportLinkUnicast { link: Link { src: "
+    "tls/127.0.0.1:57411, dst: tls/127.0.0.1:45344, mtu: 49152, is_reliable: true, "
+    "is_streamed: true }, config: TransportLinkUnicastConfig { direction: Inbound, ... } } ",
+    "2026-12-16T05:14:16.358408Z DEBUG acc-0 ThreadId(05) zenoh_transport::unicast::"
+    "establishment::accept: New transport link accepted from 313c2b01881b07344d580ae0e9d8fc9"
+    " to 6e5754ffb9edb2a9e52e5afabaa42228: TransportLinkUnicast { link: Link { src: "
+    "tcp/127.0.0.1:33515, dst: tcp/127.0.0.1:48038, ... } } ",
+    "2026-12-16T05:14:19.107762Z DEBUG ThreadId(01) zenoh::net::routing::interceptor::"
+    "access_control: Access control is disabled",
+    # from Zenoh's source (access_control.rs), not seen with the shipped configs
+    line("Transport Multicast is disabled in interceptor", level="DEBUG"),
+    line("Peer Multicast is disabled in interceptor", level="DEBUG"),
+    line(f"{ZID} did not match any configured ACL subject. Default permission `Deny` will be "
+         "applied on all messages", level=" INFO"),
+]  # fmt: skip
+
+
+def test_zenohs_benign_lines_are_not_unrecognised() -> None:
+    """Every run logs "Access control is enabled" and a line per session let in: they
+    refuse nothing, so counting them would make unrecognised_lines nonzero on every start
+    and useless as the alarm docs/security.md makes it."""
+    counter = RefusalCounter()
+    assert counter.feed(BENIGN_LINES) == []
+    assert counter.snapshot() == {"refused": {}, "detail": {}}
+    # the same words in a warning, or another line of the accept target, are still news
+    counter.feed([
+        line("Access control is enabled", level=" WARN"),
+        line("Received invalid message", "zenoh_transport::unicast::establishment::accept",
+             "DEBUG"),
+    ])  # fmt: skip
+    assert counter.snapshot()["unrecognised_lines"] == 2
+
+
 def test_acl_denials_count_messages_not_precomputed_verdicts() -> None:
     """Declaring a key makes Zenoh log a verdict per message kind without any message;
     then each put gets one line per subject the peer matches (two here)."""
@@ -222,6 +263,7 @@ def test_the_tap_counts_a_refused_handshake_and_keeps_stdout(deployment: Deploym
             proc.kill()
     summary = json.loads(out.strip().splitlines()[-1])
     assert summary["refused"].get("no_credentials", 0) >= 1, (summary, err)
+    assert "unrecognised_lines" not in summary, summary  # "Access control is enabled"
     assert summary["where"] == "the test's listener"
     assert "Hint" not in out + err  # Zenoh's lines went to the reader, not to the output
     reader = summary["reader_pid"]

@@ -24,6 +24,16 @@ refusals it knows, as Zenoh 1.10.2 logs them on the side that enforces them:
   <subject> is unauthorized to <Message> (ingress) on <key>``, one line per subject the
   peer matches, or ``Using cached result: <zid> is unauthorized to ...``.
 
+Zenoh also writes, on these targets, lines that refuse nothing (:data:`_BENIGN`, from
+Zenoh's source and as 1.10.2 prints them): ``Access control is enabled`` (or
+``disabled``) as each session opens, ``New transport link accepted from <zid> to <zid>:
+...`` for every session let in, ``Transport Multicast is disabled in interceptor`` and
+``Peer Multicast is disabled in interceptor``, and ``<zid> did not match any configured
+ACL subject. Default permission `<p>` will be applied on all messages`` (its denials, if
+any, come as lines of their own). They are recognised and dropped, so
+``unrecognised_lines`` stays 0 on a normal run and counts only what may be a refusal in
+words this module does not know.
+
 Only ingress denials count (a message a peer sent and this process dropped); egress
 denials are this process not forwarding, which its own rules want. When a key
 expression is declared, Zenoh evaluates every message kind for it at once ("caching
@@ -77,6 +87,16 @@ _ACL = "zenoh::net::routing::interceptor::access_control"
 _TLS = "zenoh_link_tls::unicast"
 _ACCEPT = "zenoh_transport::unicast::establishment::accept"
 _TARGETS = (_ACL, _TLS, _ACCEPT)
+#: lines of the targets above that refuse nothing (see the module docstring), by target
+_BENIGN = {
+    _ACL: re.compile(
+        r"^(?:Access control is (?:enabled|disabled)"
+        r"|(?:Transport|Peer) Multicast is disabled in interceptor"
+        r"|[0-9a-f]+ did not match any configured ACL subject\. Default permission `\w+` will "
+        r"be applied on all messages)$"
+    ),
+    _ACCEPT: re.compile(r"^New transport link accepted from [0-9a-f]+ to [0-9a-f]+: "),
+}
 
 
 class RefusalCounter:
@@ -115,6 +135,9 @@ class RefusalCounter:
         return others
 
     def _take(self, level: str, tid: str, target: str, text: str) -> bool:
+        benign = _BENIGN.get(target)
+        if benign is not None and level in ("DEBUG", "INFO") and benign.match(text):
+            return True
         if target == _ACL:
             return self._acl(tid, text)
         if target == _TLS and level == "WARN" and text.endswith(_TLS_HINT):
