@@ -56,7 +56,8 @@ def test_a_config_file_without_listen_endpoints_listens_everywhere() -> None:
 def test_what_counts_as_authenticated() -> None:
     usrpwd = {"transport": {"auth": {"usrpwd": {"dictionary_file": "/k/passwords.txt"}}}}
     mtls = {
-        "transport": {"link": {"tls": {"enable_mtls": True, "root_ca_certificate": "/k/ca.pem"}}}
+        "transport": {"link": {"tls": {"enable_mtls": True, "root_ca_certificate": "/k/ca.pem"}}},
+        "scouting": {"multicast": {"enabled": False}},  # else scouting opens it (below)
     }
     server_only = {"transport": {"link": {"tls": {"root_ca_certificate": "/k/ca.pem"}}}}
     assert exposure_problem(["tcp/0.0.0.0:7447"], usrpwd) is None
@@ -65,6 +66,42 @@ def test_what_counts_as_authenticated() -> None:
     assert exposure_problem(["tls/0.0.0.0:7447"], server_only) is not None
     per_mode = {"mode": "peer", "listen": {"endpoints": {"peer": ["tcp/10.1.1.1:1"]}}}
     assert exposure_problem([], per_mode) is not None
+
+
+def test_multicast_scouting_without_user_password_is_a_problem() -> None:
+    """Outsider finding 6: a loopback listener with multicast scouting on let a peer on the
+    network find the gateway and put samples; multicast is on in Zenoh unless said off."""
+    loopback = {"mode": "peer", "listen": {"endpoints": ["tcp/127.0.0.1:7447"]}}
+    for scouting in ({"multicast": {"enabled": True}}, {}):
+        problem = exposure_problem([], {**loopback, "scouting": scouting})
+        assert problem is not None and "scouting/multicast/enabled" in problem
+        assert "--insecure" in problem and "enabled: false" in problem
+    off = {**loopback, "scouting": {"multicast": {"enabled": False}}}
+    assert exposure_problem([], off) is None
+    usrpwd = {"transport": {"auth": {"usrpwd": {"user": "gateway", "password": "p"}}}}
+    assert exposure_problem([], {**loopback, **usrpwd}) is None
+    mtls = {"transport": {"link": {"tls": {"enable_mtls": True, "root_ca_certificate": "/ca"}}}}
+    assert exposure_problem([], {**loopback, **mtls}) is not None  # a scouted tcp locator
+
+
+def test_gossip_over_an_unauthenticated_link_off_the_host_is_a_problem() -> None:
+    def config(connect: str, gossip: bool = True, **extra) -> dict:
+        return {
+            "listen": {"endpoints": ["tcp/127.0.0.1:7447"]},
+            "connect": {"endpoints": [connect]},
+            "scouting": {"multicast": {"enabled": False}, "gossip": {"enabled": gossip}},
+            **extra,
+        }
+
+    problem = exposure_problem([], config("tcp/10.0.0.5:7447"))
+    assert problem is not None and "scouting/gossip/enabled" in problem
+    assert "tcp/10.0.0.5:7447" in problem and "--insecure" in problem
+    assert exposure_problem([], config("tcp/127.0.0.1:7448")) is None  # this host's peers
+    assert exposure_problem([], config("tcp/10.0.0.5:7447", gossip=False)) is None
+    tls = {"transport": {"link": {"tls": {"root_ca_certificate": "/k/ca.pem"}}}}
+    assert exposure_problem([], config("tls/router.lan:7447", **tls)) is None
+    login = {"transport": {"auth": {"usrpwd": {"user": "armA.gateway", "password": "p"}}}}
+    assert exposure_problem([], config("tcp/router-host:7447", **login)) is None
 
 
 def test_the_effective_session_config_is_checked(tmp_path: Path) -> None:
@@ -80,6 +117,12 @@ def test_the_effective_session_config_is_checked(tmp_path: Path) -> None:
     assert exposure_problem_of_config(session_config(None, ["tcp/0.0.0.0:1"])) is not None
     assert exposure_problem_of_config(session_config(None, ["tcp/127.0.0.1:1"])) is None
     assert exposure_problem_of_config(session_config()) is None  # connects only
+    # Zenoh's default for multicast scouting is on; valter's flag-only config says off
+    quiet = tmp_path / "loopback.json5"
+    quiet.write_text("{mode: 'peer', listen: {endpoints: ['tcp/127.0.0.1:1']}}")
+    assert "multicast" in exposure_problem_of_config(session_config(quiet))
+    remote = session_config(None, [], ["tcp/10.0.0.5:7447"])  # gossip on, as valter's default
+    assert "gossip" in exposure_problem_of_config(remote)
 
 
 def gateway(*argv: str) -> subprocess.CompletedProcess[str]:
@@ -105,6 +148,17 @@ def test_the_gateway_refuses_an_open_listener(tmp_path: Path) -> None:
         "--port", "/nonexistent-port", "--zenoh-config", str(config), "--duration-s", "1"
     )
     assert done.returncode == 2 and "without authentication" in done.stderr
+    # outsider finding 6's config: loopback only, but multicast scouting on
+    config.write_text(
+        '{mode:"peer", listen:{endpoints:["tcp/127.0.0.1:17452"]}, '
+        "scouting:{multicast:{enabled:true}}}"
+    )
+    done = gateway(
+        "--port", "/nonexistent-port", "--zenoh-config", str(config), "--duration-s", "1"
+    )  # fmt: skip
+    assert done.returncode == 2 and "Traceback" not in done.stderr
+    assert len(done.stderr.strip().splitlines()) == 1
+    assert "scouting/multicast/enabled" in done.stderr and "--insecure" in done.stderr
 
 
 def test_insecure_is_the_operators_explicit_choice() -> None:
@@ -121,10 +175,19 @@ def test_insecure_is_the_operators_explicit_choice() -> None:
     assert "WARNING" in done.stderr and "without authentication" in done.stderr
 
 
-def test_the_sensor_plugin_refuses_an_open_listener_too() -> None:
+def test_the_sensor_plugin_refuses_an_open_listener_too(tmp_path: Path) -> None:
     """An unauthenticated sensor listener would take ground truth from anyone, and the
-    plugin would sign samples measured at a pose an attacker chose."""
-    argv = [sys.executable, "-m", "valter.sensors.ultrasound", "--listen", "tcp/0.0.0.0:0"]
+    plugin would sign samples measured at a pose an attacker chose; multicast scouting
+    opens it just the same."""
+    plugin = [sys.executable, "-m", "valter.sensors.ultrasound"]
+    scouting = tmp_path / "scouting.json5"
+    scouting.write_text("{mode: 'peer', listen: {endpoints: ['tcp/127.0.0.1:0']}}")
+    done = subprocess.run(
+        [*plugin, "--zenoh-config", str(scouting)],
+        capture_output=True, text=True, timeout=60, check=False,
+    )  # fmt: skip
+    assert done.returncode == 2 and "scouting/multicast/enabled" in done.stderr
+    argv = [*plugin, "--listen", "tcp/0.0.0.0:0"]
     done = subprocess.run(argv, capture_output=True, text=True, timeout=60, check=False)
     assert done.returncode == 2
     assert "without authentication" in done.stderr and "Traceback" not in done.stderr
