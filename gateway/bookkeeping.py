@@ -5,6 +5,11 @@ written, and the run's counters, events, status and summary.
 (:class:`gateway.accounting.RunStats`: deadline, flags, standoff error), the hold
 watchdog (:class:`gateway.safety.DataWatchdog`, on the session's clock: wall, or cycles
 answered times the period in lockstep), the cycle telemetry and the recording.
+
+With ``correct = false`` (``--no-correct``) every reply is zero whatever the sensor says,
+so there is nothing for the watchdog to protect: a lack of data never ends ALTER (the
+session runs to the program's end, as a controller tested with zeros expects); it is
+logged once per session (``no_sensor_data``) so a missing sensor is still seen.
 """
 
 from __future__ import annotations
@@ -48,6 +53,7 @@ class Bookkeeping:
         self.state = "starting"
         self._session_cycles = 0
         self._zero = (0.0,) * 6
+        self._data_loss_noted = False
 
     # --- events and counters ---------------------------------------------------------
     def count(self, name: str) -> None:
@@ -70,6 +76,7 @@ class Bookkeeping:
             # in lockstep no deadline applies (gateway.deadline), so there is nothing to class
             self.stall.resume()
         self._session_cycles = 0
+        self._data_loss_noted = False
         self.deadline.begin()
         self.stats.controller.begin()
 
@@ -85,7 +92,8 @@ class Bookkeeping:
     def consume(self, record: CycleRecord, watch: bool) -> bool:
         """Account, telemetry and record one answered cycle; with ``watch`` (the record is
         of the live session and it has a corrector) also the hold watchdog: True when no
-        valid data was used for longer than the hold limit."""
+        valid data was used for longer than the hold limit and the gateway corrects (with
+        ``--no-correct`` that is only logged, once per session)."""
         outcome = self.stats.consume(record)
         timing, flags = outcome.timing, outcome.flags
         self._session_cycles += 1
@@ -99,6 +107,16 @@ class Bookkeeping:
         if watch:
             now_s = self.session_time(record.read_ns, record.start.cycle_us)
             lost = self.watchdog.update(now_s, record.sample is not None)
+            if lost and not self.config.correct:
+                lost = False
+                if not self._data_loss_noted:
+                    self._data_loss_noted = True
+                    self.event(
+                        "no_sensor_data",
+                        f"no valid sensor data for more than {self.config.hold_limit_ms:g} ms"
+                        f" at cycle {record.request.cycle}; ALTER goes on (--no-correct: "
+                        "every reply is zero)",
+                    )
         c, m = record.correction, record.sample
         state = CycleState(
             robot=self.config.robot,

@@ -93,7 +93,8 @@ class CorrectionOptions:
     )
     correct: bool = spec(
         Bool(),
-        "send corrections (false: answer every cycle with zero, to measure the uncorrected error)",
+        "send corrections (false: answer every cycle with zero, to measure the uncorrected error "
+        "or test a controller: no sensor is needed, ALTER runs until the controller ends it)",
         default=True,
     )
     gain: float = spec(
@@ -215,7 +216,8 @@ class LimitOptions:
     )
     hold_limit_ms: float = spec(
         Float(1.0, 600_000.0, "ms"),
-        "after this long without valid data the gateway ends ALTER",
+        "after this long without valid data the gateway ends ALTER (with correct = false it "
+        "only logs it)",
         default=1000.0,
         metavar="MS",
     )
