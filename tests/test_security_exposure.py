@@ -201,3 +201,17 @@ def test_the_sensor_plugin_refuses_an_open_listener_too(tmp_path: Path) -> None:
         if proc.poll() is None:
             proc.kill()
     assert proc.returncode == 0, err
+
+
+@pytest.mark.parametrize("command", [["ros2", "--robot", "a"], ["view", "--live"]])
+def test_the_ros2_bridge_and_the_live_view_apply_the_same_check(tmp_path, command) -> None:
+    """They open Zenoh sessions of their own (valter ros2 takes samples it republishes to
+    the gateway): a config file is checked like the gateway's, scouting included."""
+    scouting = tmp_path / "scouting.json5"
+    scouting.write_text("{mode: 'peer', listen: {endpoints: ['tcp/127.0.0.1:0']}}")
+    done = subprocess.run(
+        [sys.executable, "-m", "valter.cli", *command, "--zenoh-config", str(scouting)],
+        capture_output=True, text=True, timeout=60, check=False,
+    )  # fmt: skip
+    assert done.returncode == 2 and "Traceback" not in done.stderr
+    assert "scouting/multicast/enabled" in done.stderr and "--insecure" in done.stderr

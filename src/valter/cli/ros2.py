@@ -75,40 +75,26 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )  # fmt: skip
     p.add_argument(
         "--insecure", action="store_true",
-        help="allow --listen beyond loopback without a --zenoh-config (no authentication)",
+        help="start even when the Zenoh session is open to the network without "
+        "authentication (a listener beyond loopback, multicast scouting: docs/security.md)",
     )  # fmt: skip
     add_zenoh_arguments(p)
     p.set_defaults(func=run)
 
 
-def check_listen(listen: list[str], zenoh_config: str | None, insecure: bool) -> None:
-    """ValueError for a --listen beyond loopback with no --zenoh-config (which is where
-    authentication is configured, docs/security.md) unless ``insecure``."""
-    import ipaddress
-
-    if zenoh_config or insecure:
-        return
-    for endpoint in listen:
-        host = endpoint.split("/", 1)[-1].rsplit(":", 1)[0].strip("[]")
-        try:
-            loopback = host == "localhost" or ipaddress.ip_address(host).is_loopback
-        except ValueError:
-            loopback = False
-        if not loopback:
-            raise ValueError(
-                f"--listen {endpoint} is beyond loopback with no --zenoh-config, so anyone "
-                "on the network could connect unauthenticated; allowed: a loopback endpoint, "
-                "a --zenoh-config with authentication (docs/security.md), or --insecure"
-            )
-
-
 def zenoh_session_config(args: argparse.Namespace):  # -> zenoh.Config, ValueError
-    """The Zenoh session config of ``--zenoh-config``, ``--listen`` and ``--connect``, once
-    :func:`check_listen` has let the ``--listen`` endpoints through (``--insecure``)."""
+    """The Zenoh session config of ``--zenoh-config``, ``--listen`` and ``--connect``;
+    ValueError when the session would be open to the network without authentication (a
+    listener beyond loopback, multicast or gossip scouting: the gateway's check,
+    valter.security.exposure, docs/security.md) and ``--insecure`` was not given."""
     from valter.bus.config import session_config
+    from valter.security.exposure import exposure_problem_of_config
 
-    check_listen(args.listen, args.zenoh_config, args.insecure)
-    return session_config(args.zenoh_config, args.listen, args.connect)
+    config = session_config(args.zenoh_config, args.listen, args.connect)
+    problem = exposure_problem_of_config(config)
+    if problem and not args.insecure:
+        raise ValueError(problem)
+    return config
 
 
 def _config(args: argparse.Namespace):  # -> BridgeConfig, ValueError on bad usage

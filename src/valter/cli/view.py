@@ -49,7 +49,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--insecure", action="store_true",
         help="allow --host beyond loopback (anyone who reaches the port sees the cell), and "
-        "a --listen beyond loopback without --zenoh-config",
+        "a Zenoh session open to the network without authentication (docs/security.md)",
     )  # fmt: skip
     p.add_argument("--port", type=int, default=8765, help="WebSocket port (8765; 0: any)")
     p.add_argument("--workpiece", help='work piece JSON, e.g. {"type": "cylinder", ...}')
