@@ -215,7 +215,12 @@ def build_parser() -> argparse.ArgumentParser:
         "--robot", default="puma", help="robot name in the Zenoh keys (default puma)"
     )
     truth.add_argument("--no-truth", action="store_true", help="run without Zenoh")
-    add_zenoh_arguments(parser, "zenoh session of the ground truth")
+    zenoh_group = add_zenoh_arguments(parser, "zenoh session of the ground truth")
+    zenoh_group.add_argument(
+        "--insecure", action="store_true",
+        help="start even when the Zenoh session is open to the network without "
+        "authentication (a listener beyond loopback, multicast scouting: docs/security.md)",
+    )  # fmt: skip
 
     faults = parser.add_argument_group("fault injection (see below)")
     add_field(faults, "--fault-seed", Int(), "random seed", default=0, metavar="SEED")

@@ -55,6 +55,7 @@ class EmulatorOptions:
     zenoh_config: str | None = None
     connect: tuple[str, ...] = ()
     listen: tuple[str, ...] = ()
+    insecure: bool = False
     # fault injection
     fault_seed: int = 0
     drop_rate: float = 0.0

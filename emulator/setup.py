@@ -9,6 +9,7 @@ left open when :func:`build` raises.
 
 from __future__ import annotations
 
+import sys
 from pathlib import Path
 
 from emulator.controller import Controller
@@ -85,6 +86,7 @@ def _truth(options: EmulatorOptions, controller: Controller) -> TruthPublisher |
         return None
     from valter.bus.config import session_config
     from valter.bus.keys import truth_key
+    from valter.security.exposure import exposure_problem_of_config
 
     try:
         truth_key(options.robot)
@@ -92,6 +94,14 @@ def _truth(options: EmulatorOptions, controller: Controller) -> TruthPublisher |
         raise SetupError(f"--robot: {exc}") from None
     try:
         config = session_config(options.zenoh_config, options.listen, options.connect)
+    except ValueError as exc:
+        raise SetupError(str(exc), EXIT_FAILURE) from None
+    problem = exposure_problem_of_config(config)
+    if problem and not options.insecure:
+        raise SetupError(problem)
+    if problem:
+        print(f"valter-emulator: WARNING {problem} (started anyway: --insecure)", file=sys.stderr)
+    try:
         return TruthPublisher(config, options.robot, controller)
     except (RuntimeError, ValueError) as exc:
         raise SetupError(str(exc), EXIT_FAILURE) from None

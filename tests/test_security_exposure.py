@@ -215,3 +215,22 @@ def test_the_ros2_bridge_and_the_live_view_apply_the_same_check(tmp_path, comman
     )  # fmt: skip
     assert done.returncode == 2 and "Traceback" not in done.stderr
     assert "scouting/multicast/enabled" in done.stderr and "--insecure" in done.stderr
+
+
+def test_the_emulator_applies_it_to_its_truth_session(tmp_path: Path) -> None:
+    """With gossip a peer let in through the emulator's session is passed on to the
+    gateway's (issue 11, defect 1 was seen through the emulator's listener too)."""
+    from emulator.cli import parse_args
+    from emulator.setup import SetupError, build
+
+    scouting = tmp_path / "scouting.json5"
+    scouting.write_text("{mode: 'peer', listen: {endpoints: ['tcp/127.0.0.1:0']}}")
+    for zenoh, words in (
+        (["--zenoh-config", str(scouting)], "scouting/multicast/enabled"),
+        (["--listen", "tcp/0.0.0.0:0"], "without authentication"),
+    ):
+        with pytest.raises(SetupError) as refused:
+            build(parse_args(["--pty", *zenoh]))  # its ptys are closed again
+        assert refused.value.exit_code == 2
+        assert words in str(refused.value) and "--insecure" in str(refused.value)
+    assert parse_args(["--pty", "--listen", "tcp/0.0.0.0:0", "--insecure"]).insecure
