@@ -63,8 +63,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument(
         "--insecure",
         action="store_true",
-        help="start even though a Zenoh listener is reachable from the network without "
-        "authentication (docs/security.md); refused otherwise",
+        help="start even though the Zenoh session is open to the network without "
+        "authentication (a listener beyond loopback, multicast scouting, gossip over an "
+        "unauthenticated link off the host: docs/security.md); refused otherwise",
     )
     add_arguments(parser)
     return parser

@@ -104,8 +104,9 @@ class SensorPlugin(ABC):
         parser.add_argument(
             "--insecure",
             action="store_true",
-            help="listen beyond loopback without Zenoh authentication (refused otherwise: "
-            "anyone could feed the plugin ground truth)",
+            help="start even though the Zenoh session is open to the network without "
+            "authentication (a listener beyond loopback, multicast scouting: docs/security.md;"
+            " refused otherwise: anyone could feed the plugin ground truth)",
         )
         add_zenoh_arguments(parser)
         cls.add_arguments(parser)
