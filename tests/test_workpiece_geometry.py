@@ -159,7 +159,7 @@ def test_a_value_of_the_wrong_json_type_is_a_value_error_naming_it(data, needle)
     ],
 )
 def test_the_workpiece_flag_of_view_and_ros2_says_what_is_wrong(text, words) -> None:
-    from valter.argv import workpiece_dict
+    from valter.cli.workpiece_option import workpiece_dict
 
     with pytest.raises(ValueError, match=re.escape(words)):
         workpiece_dict(text)

@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import json
 import re
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -171,17 +170,3 @@ def parse_text(
         raise ValueError(f"{source}: not valid {syntax} ({exc})") from None
     except RecursionError:
         raise ValueError(f"{source}: {nests} nested too deeply") from None
-
-
-def workpiece_dict(text: str, flag: str = "--workpiece") -> dict[str, Any]:
-    """The ``to_dict()`` of the cylinder or plane whose JSON ``text`` was given to ``flag``
-    (:func:`valter.workpiece.workpiece_from_dict`); ValueError ``FLAG: ...`` saying what is
-    wrong. (A sensor's ``--workpiece`` also takes ``@FILE`` and mesh parts:
-    :func:`valter.sensors.probe_options.load_workpiece`.)"""
-    from valter.workpiece import workpiece_from_dict
-
-    data = parse_text(text, flag, json.loads, "JSON")
-    try:
-        return workpiece_from_dict(data).to_dict()
-    except ValueError as exc:
-        raise ValueError(f"{flag}: {exc}") from None

@@ -127,7 +127,7 @@ def _config(args: argparse.Namespace):  # -> BridgeConfig, ValueError on bad usa
     beam = parse_direction("--beam-tool", args.beam_tool)
     workpiece = None
     if args.workpiece:
-        from valter.argv import workpiece_dict
+        from valter.cli.workpiece_option import workpiece_dict
 
         workpiece = workpiece_dict(args.workpiece)
     if args.frame_prefix:

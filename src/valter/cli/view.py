@@ -79,7 +79,7 @@ def _loopback(host: str) -> bool:
 def _workpiece(text: str | None) -> dict | None:
     if text is None:
         return None
-    from valter.argv import workpiece_dict
+    from valter.cli.workpiece_option import workpiece_dict
 
     return workpiece_dict(text)
 
