@@ -34,6 +34,7 @@ from gateway.correction import Measurement
 from gateway.dispatch import Dispatch
 from gateway.feedback import JointFeedback
 from gateway.intake import LockstepWait, SampleIntake, Verifier
+from gateway.next_request import NextRequest
 from gateway.port import PortKeeper
 from gateway.recorder import GatewayRecorder
 from gateway.records import CycleRecord
@@ -62,14 +63,6 @@ SAMPLE_WAIT_POLL_S = 0.0005
 #: tick's own phase it could be running when a request's last byte came (the timing log
 #: showed paced requests waiting for the chunk check, bench.bench_controller_view)
 REPLYING_NS = 100_000_000
-#: the sample tick leaves the samples to the reply from this long before the next request
-#: is due until this long after (ns): a check it started then would be running when the
-#: request's last byte came (bench.bench_controller_view's ten-minute run: 217 responses
-#: over 1 ms waited behind the tick's ``_drain``); the reply path checks the newest sample
-#: itself and the slack checks the rest after the reply. The window is wide: the next
-#: request is predicted from when the last one was read, which may itself have been late
-QUIET_BEFORE_REQUEST_NS = 2_500_000
-QUIET_AFTER_DUE_NS = 1_000_000
 
 
 class Gateway(Dispatch):
@@ -110,8 +103,7 @@ class Gateway(Dispatch):
         self._trim = PeriodicTrim()
         # status queries (once Zenoh is up), the chunk check, giving free memory back
         self._periodic: tuple = ()
-        #: when the next request's last byte is due (monotonic ns; 0: not known)
-        self._next_request_ns = 0
+        self.next_request = NextRequest(wall_clock=config.clock != "lockstep")
 
     # --- life cycle ------------------------------------------------------------------
     async def run(self) -> int:
@@ -256,8 +248,7 @@ class Gateway(Dispatch):
             self.transport.write(wire)
         record.written_ns = time.monotonic_ns()
         record.cpu_ns = time.thread_time_ns() - cpu_ns
-        if self.config.clock != "lockstep":  # lockstep cycles keep no wall-clock grid
-            self._next_request_ns = read_ns + record.start.cycle_us * 1000
+        self.next_request.replied(read_ns, record.start.cycle_us)
         self._records.append(record)
         self.slack.add(
             self.path.prepare_step, self._account, self._drain, self._gc.collect, *self._periodic
@@ -292,34 +283,23 @@ class Gateway(Dispatch):
 
     def _sample_tick(self) -> None:
         """Every :data:`SAMPLE_POLL_S`: poll samples and check them (while ALTER runs, in
-        the slack: a reply then checks only the samples that came since, the rest of its
-        choice is a freshness test); queue the bus's work and the chunk check in the slack,
-        unless replies flow (then they follow each reply)."""
+        the slack and not just before a request: gateway.next_request); queue the bus's work
+        and the chunk check in the slack, unless replies flow (they then follow each reply)."""
         self._poll()
         if self.wait.pending or self.session.alter is None:
             self.intake.drain()
             self.wait.check()
-        elif len(self.intake) and not self._request_due_soon():
+        elif len(self.intake) and not self.next_request.due_soon(time.monotonic_ns()):
             self.slack.add(self._drain)
         if time.monotonic_ns() - self.times.last_reply_ns > REPLYING_NS:
             self.slack.add(*self._periodic)  # else after each reply
         if not self._stop.is_set():
-            idle = self.session.alter is None
-            wait_s = SAMPLE_POLL_IDLE_S if idle else SAMPLE_POLL_S
+            wait_s = SAMPLE_POLL_IDLE_S if self.session.alter is None else SAMPLE_POLL_S
             self._loop.call_later(wait_s, self.times.timed, "sample_tick", self._sample_tick)
-
-    def _request_due_soon(self) -> bool:
-        """Whether the next request is due within the quiet window (see
-        :data:`QUIET_BEFORE_REQUEST_NS`)."""
-        due = self._next_request_ns
-        if not due:
-            return False
-        ahead = due - time.monotonic_ns()
-        return -QUIET_AFTER_DUE_NS <= ahead <= QUIET_BEFORE_REQUEST_NS
 
     def on_session_dropped(self) -> None:
         self.wait.cancel()
-        self._next_request_ns = 0
+        self.next_request.reset()
         if self._alter_ended is not None:
             self._alter_ended.set()
 

@@ -1,5 +1,5 @@
 """The gateway's sample tick leaves the sample checks alone just before a request is due
-(gateway.loop.QUIET_BEFORE_REQUEST_NS): a check started then would still run when the
+(gateway.next_request): a check started then would still run when the
 request's last byte came, and the request would wait for it. Driven in-process through the
 reply-path bench's harness (a real Gateway, an in-memory line, a wall-clock session)."""
 
@@ -10,14 +10,14 @@ import time
 
 from bench.bench_reply_path import _harness
 from bench.gateway_rig import steady_sample
-from gateway.loop import QUIET_BEFORE_REQUEST_NS
+from gateway.next_request import QUIET_BEFORE_REQUEST_NS
 from gateway.telemetry import SensorMessage
 
 KEY = "valter/puma/sensor/ultrasound/ultrasound0"
 
 
 def _queued_after_tick(gw, due_in_ns: int) -> list[str | None]:
-    gw._next_request_ns = time.monotonic_ns() + due_in_ns
+    gw.next_request.due_ns = time.monotonic_ns() + due_in_ns
     gw._sample_tick()
     names = []
     while gw.slack.pending:
@@ -31,7 +31,7 @@ def test_the_sample_tick_checks_samples_except_just_before_a_request() -> None:
     gw._stop = asyncio.Event()
     for cycle in range(1, 30):
         one(cycle)
-    assert gw._next_request_ns > 0  # each reply sets when the next request is due
+    assert gw.next_request.due_ns > 0  # each reply sets when the next request is due
     seq = 1000
 
     def samples() -> None:
