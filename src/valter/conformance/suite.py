@@ -120,11 +120,11 @@ class Suite:
         )
 
     def check_rate(self) -> None:
-        """PHY-2: the device at the suite's rate, judged on what came (:meth:`rate_note`);
+        """PHY-2: the device at the suite's rate, judged on what came (:func:`rate_note`);
         informational when it cannot be measured (an unpaced writer: its frames come
         whole; or ``--no-pacing``)."""
         line = self.line
-        note = self.rate_note()
+        note = rate_note(self.line)
         baud = line.device_baud()
         if note:
             self.check("line_rate", "link", False, note)
@@ -135,30 +135,6 @@ class Suite:
             self.check(
                 "line_rate", "link", True, f"frames arrive at about {baud:.0f} baud ({line.baud})"
             )
-
-    def rate_note(self) -> str:
-        """A sentence naming the likely cause when the device's frames arrive at another
-        rate than ``--baud`` (measured on frames read in pieces) or when nothing it sent
-        framed (what a rate mismatch on a real UART gives); "" when neither."""
-        line = self.line
-        if not line.byte_s:
-            return ""
-        if line.received_bytes >= 64 and line.frames == 0:
-            return (
-                f"{line.received_bytes} bytes received but no valid frame ({line.frame_errors} "
-                f"framing errors): is the device set to --baud {line.baud} as well (PHY-2)?"
-            )
-        baud = line.device_baud()
-        if baud is None:
-            return ""
-        near = min(COMMON_RATES, key=lambda r: abs(r - baud) / r)
-        if near == line.baud or abs(baud - near) / near > 0.25:
-            return ""
-        return (
-            f"the device's frames arrive at about {baud:.0f} baud ({near}?) but the suite runs "
-            f"at {line.baud}: set the same rate on both ends (PHY-2); the timing checks judge "
-            "the device at the suite's rate"
-        )
 
     def notes(self) -> list[str]:
         """What may explain the verdicts, for the end of the report: a device on this
@@ -181,8 +157,8 @@ class Suite:
         return out
 
     def rate_hint(self) -> str:
-        """:meth:`rate_note` as a clause to append to a detail ("" when there is none)."""
-        note = self.rate_note()
+        """:func:`rate_note` as a clause to append to a detail ("" when there is none)."""
+        note = rate_note(self.line)
         return f"; {note}" if note else ""
 
     def own_delay(self, t0: float, first: float, read: float, chain: float) -> float:
@@ -286,3 +262,27 @@ class Suite:
         )
         self.check("startup", "link", up and bool(stack or strt), detail)
         return up
+
+
+def rate_note(line: Line) -> str:
+    """A sentence naming the likely cause when the device's frames on ``line`` arrive at
+    another rate than ``--baud`` (measured on frames read in pieces) or when nothing it sent
+    framed (what a rate mismatch on a real UART gives); "" when neither."""
+    if not line.byte_s:
+        return ""
+    if line.received_bytes >= 64 and line.frames == 0:
+        return (
+            f"{line.received_bytes} bytes received but no valid frame ({line.frame_errors} "
+            f"framing errors): is the device set to --baud {line.baud} as well (PHY-2)?"
+        )
+    baud = line.device_baud()
+    if baud is None:
+        return ""
+    near = min(COMMON_RATES, key=lambda r: abs(r - baud) / r)
+    if near == line.baud or abs(baud - near) / near > 0.25:
+        return ""
+    return (
+        f"the device's frames arrive at about {baud:.0f} baud ({near}?) but the suite runs "
+        f"at {line.baud}: set the same rate on both ends (PHY-2); the timing checks judge "
+        "the device at the suite's rate"
+    )
