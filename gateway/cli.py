@@ -14,7 +14,7 @@ import logging
 import sys
 
 from gateway.config import ConfigError, add_arguments, config_from_args
-from valter.argv import join_negative_vectors
+from valter.argv import check_output_file, join_negative_vectors
 from valter.entry import entry_point
 
 EPILOG = """\
@@ -130,7 +130,19 @@ def _verifier(keystore: str):
     try:
         return SampleVerifier.from_keystore(keystore)
     except (OSError, ValueError) as exc:
-        raise ValueError(f"keystore {keystore!r}: {exc}") from None
+        raise ValueError(f"--keystore {keystore}: {exc}") from None
+
+
+def _output_problem(config) -> str | None:
+    """Why ``--record`` or ``--timing-log`` cannot be written (a folder, a missing folder,
+    a file that will not open), or None: said at start, not as a traceback later."""
+    for flag, path in (("--record", config.record), ("--timing-log", config.timing_log)):
+        if path:
+            try:
+                check_output_file(path, flag)
+            except ValueError as exc:
+                return str(exc)
+    return None
 
 
 def _event_loop() -> asyncio.AbstractEventLoop:
@@ -156,6 +168,15 @@ def main(argv: list[str] | None = None) -> int:
     if not config.port:
         print("valter-gateway: no port; give --port PORT or `port` in --config", file=sys.stderr)
         return 2
+    problem = _output_problem(config)
+    if problem:
+        print(f"valter-gateway: {problem}", file=sys.stderr)
+        return 2
+    try:
+        verifier = _verifier(config.keystore)
+    except ValueError as exc:
+        print(f"valter-gateway: {exc}", file=sys.stderr)
+        return 2
     from valter.allocator import limit_arenas
 
     limit_arenas()  # before Zenoh's threads exist (valter.allocator)
@@ -174,14 +195,14 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     if problem:
         logging.getLogger("gateway").warning("%s (started anyway: --insecure)", problem)
-    try:
-        verifier = _verifier(config.keystore)
-    except ValueError as exc:
-        print(f"valter-gateway: {exc}", file=sys.stderr)
-        return 2
     if refusal_tap.wanted(session):  # Zenoh's own refusals into the summary
         refusal_tap.RefusalTap.install("valter-gateway: its listeners and its peers", session)
-    gateway = Gateway(config, verifier)
+    try:
+        gateway = Gateway(config, verifier)
+    except OSError as exc:  # the recording or the timing log, checked above, failed now
+        where = f"{exc.filename}: {exc.strerror}" if exc.filename else str(exc)
+        print(f"valter-gateway: {where}", file=sys.stderr)
+        return 1
     loop = _event_loop()
     try:
         code = loop.run_until_complete(gateway.run())

@@ -6,7 +6,8 @@ sets, and its ``--help`` says what is allowed; :func:`add_record_flags` does it 
 field of a :class:`~valter.schema.Record`; :func:`join_negative_vectors` lets a vector
 with a negative first component follow its flag; :func:`read_text_file` reads a file named
 on a command line, bounded, and :func:`parse_text` parses what it read;
-:func:`workpiece_dict` reads a ``--workpiece`` cylinder or plane.
+:func:`workpiece_dict` reads a ``--workpiece`` cylinder or plane;
+:func:`check_output_file` tells before any work whether a file named by a flag can be written.
 """
 
 from __future__ import annotations
@@ -14,6 +15,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import os
 import re
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -151,6 +153,30 @@ def read_text_file(path: str | Path, max_bytes: int = MAX_FILE_BYTES) -> str:
         return data.decode("utf-8")
     except UnicodeDecodeError as exc:
         raise ValueError(f"{path}: not UTF-8 text (byte {exc.start})") from None
+
+
+def check_output_file(path: str | Path, flag: str) -> None:
+    """ValueError ``FLAG PATH: ...`` unless ``path`` names a file this process could write:
+    an existing file other than a folder that opens for writing (it is not truncated
+    here), or a new name in an existing folder that may be written. Called before a long
+    run, so a bad output path is a usage error at once, not a traceback after the work.
+    (A device such as /dev/full passes: a failed write at the end is still the caller's
+    to report.)"""
+    path = Path(path)
+    where = f"{flag} {path}"
+    if path.is_dir():
+        raise ValueError(f"{where}: is a folder; allowed: a file path")
+    if path.exists():
+        try:  # appends nothing, truncates nothing; a FIFO without a reader does not block
+            os.close(os.open(path, os.O_WRONLY | os.O_APPEND | os.O_NONBLOCK))
+        except OSError as exc:
+            raise ValueError(f"{where}: cannot be written ({exc.strerror})") from None
+        return
+    parent = path.parent
+    if not parent.is_dir():
+        raise ValueError(f"{where}: {parent} is not an existing folder")
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise ValueError(f"{where}: folder {parent} cannot be written")
 
 
 def parse_text(

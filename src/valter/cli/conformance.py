@@ -11,8 +11,10 @@ this machine stalled (valter.stall) is reported as ``stalled``, not as a failure
 protocols/conformance.md explains every check and how to read a failure.
 
 Exit codes: 0 every required check passed; 1 a required check failed (the table and the
-JUnit/JSON name its rule) or the port failed; 2 bad usage; 3 nothing failed but some
-required check could not be judged (host stalled, or the run never reached it).
+JUnit/JSON name its rule), the port failed, or the --junit file could not be written
+(the table or JSON is printed first); 2 bad usage (including a --junit path that is a
+folder or in no folder); 3 nothing failed but some required check could not be judged
+(host stalled, or the run never reached it).
 """
 
 from __future__ import annotations
@@ -154,6 +156,13 @@ def run(args: argparse.Namespace) -> int:
         return _usage(f"--start-wait-s {args.start_wait_s}; must be > 0")
     if not 0 <= args.realtime_priority <= 99:
         return _usage(f"--realtime-priority {args.realtime_priority}; allowed 0..99")
+    if args.junit is not None:
+        from valter.argv import check_output_file
+
+        try:
+            check_output_file(args.junit, "--junit")
+        except ValueError as exc:
+            return _usage(str(exc))
     areas = tuple(args.only) if args.only else AREAS
     if args.realtime_priority:
         from valter.realtime import RealtimeError, apply
@@ -207,7 +216,11 @@ def run(args: argparse.Namespace) -> int:
         "bytes_received": line.received_bytes,
         "paced": bool(line.byte_s),
     }
+    print(report.to_json() if args.json else report.table(), flush=True)
     if args.junit is not None:
-        args.junit.write_text(report.junit())
-    print(report.to_json() if args.json else report.table())
+        try:
+            args.junit.write_text(report.junit())
+        except OSError as exc:  # checked before the run; a full disk shows only now
+            print(f"valter conformance: --junit {args.junit}: {exc.strerror}", file=sys.stderr)
+            return 1
     return report.exit_code()
