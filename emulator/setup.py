@@ -9,8 +9,6 @@ left open when :func:`build` raises.
 
 from __future__ import annotations
 
-from pathlib import Path
-
 from emulator.controller import Controller
 from emulator.faults import FaultSchedule, LineFaultRates, LineFaults, RuleFaults
 from emulator.monitor import Monitor
@@ -23,10 +21,15 @@ from emulator.serial_side import SerialSide
 from emulator.session import ControllerSession
 from emulator.terminal import Terminal
 from emulator.truth import TruthPublisher
+from valter.argv import read_text_file
 from valter.entry import EXIT_FAILURE, EXIT_USAGE
 from valter.kinematics import KinematicsError, Location, Puma560
 from valter.protocol import Link
 from valter.protocol.timing import Budget, budget, check_fits
+
+#: Longest ``--program`` file read, in bytes; /dev/zero, /dev/urandom or a wrong file is
+#: refused after reading this much instead of filling the memory.
+MAX_PROGRAM_BYTES = 4 * 1_048_576
 
 
 class SetupError(Exception):
@@ -65,9 +68,9 @@ def build_controller(options: EmulatorOptions) -> tuple[Controller, Budget]:
         raise SetupError(str(exc)) from None
     if options.program:
         try:
-            text = Path(options.program).read_text(encoding="ascii", errors="replace")
-        except OSError as exc:
-            raise SetupError(f"--program {options.program}: {exc.strerror}") from None
+            text = read_text_file(options.program, MAX_PROGRAM_BYTES)
+        except ValueError as exc:  # unreadable, a folder, larger than the cap, not UTF-8
+            raise SetupError(f"--program {exc}") from None
         try:
             controller.load(text, options.program)
         except ProgramError as exc:

@@ -26,6 +26,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from valter.argv import parse_text, read_text_file
 from valter.bus.keys import check_chunk, sensor_key
 from valter.security.acl import (
     FLAVOURS,
@@ -47,6 +48,8 @@ BASE_ROLES = ("gateway", "emulator", "operator")
 DEFAULT_DAYS = 365
 #: bytes of each per-sensor HMAC-SHA256 key
 KEY_BYTES = 32
+#: largest sample-keys.json or deployment.json read (one sensor's entry is ~130 bytes)
+MAX_SAMPLE_KEYS_BYTES = 1_048_576
 
 
 class KeystoreError(ValueError):
@@ -67,6 +70,17 @@ def parse_sensor(text: str) -> tuple[str, str]:
         return check_chunk("sensor kind", kind), check_chunk("sensor id", sensor_id)
     except ValueError as exc:
         raise KeystoreError(f"sensor {text!r}: {exc}") from None
+
+
+def check_hosts(hosts: Sequence[str]) -> list[str]:
+    """``hosts`` (the certificates' extra names), each checked by
+    :func:`valter.security.pki.check_host`; :class:`KeystoreError` for the first bad one."""
+    from valter.security.pki import check_host
+
+    try:
+        return [check_host(h) for h in hosts]
+    except ValueError as exc:
+        raise KeystoreError(str(exc)) from None
 
 
 def sensor_user(kind: str, sensor_id: str) -> str:
@@ -103,14 +117,18 @@ class Deployment:
     @classmethod
     def load(cls, root: str | Path) -> Deployment:
         root = Path(root)
+        manifest = root / MANIFEST
+        if not manifest.is_file():  # absent, or a folder, a device, a FIFO
+            why = "not a file" if manifest.exists() else "No such file or directory"
+            raise KeystoreError(f"{root}: no key store ({why}); run `valter keys init`")
         try:
-            data = json.loads((root / MANIFEST).read_text())
-        except OSError as exc:
-            raise KeystoreError(
-                f"{root}: no key store ({exc.strerror}); run `valter keys init`"
-            ) from None
+            text = read_text_file(manifest, MAX_SAMPLE_KEYS_BYTES)
+        except ValueError as exc:
+            raise KeystoreError(str(exc)) from None
+        try:
+            data = json.loads(text)
         except (ValueError, RecursionError) as exc:  # json nests by recursion
-            raise KeystoreError(f"{root / MANIFEST}: not JSON ({exc})") from None
+            raise KeystoreError(f"{manifest}: not JSON ({exc})") from None
         if not isinstance(data, dict) or data.get("schema") != MANIFEST_SCHEMA:
             raise KeystoreError(f"{root / MANIFEST}: not a {MANIFEST_SCHEMA} manifest")
         try:
@@ -143,6 +161,7 @@ def init_keystore(
         check_chunk("robot", robot)
     except ValueError as exc:
         raise KeystoreError(str(exc)) from None
+    hosts = check_hosts(hosts)
     parsed = [parse_sensor(s) for s in sensors]
     if not parsed:
         raise KeystoreError("no sensor; allowed: at least one KIND/ID")
@@ -155,7 +174,7 @@ def init_keystore(
     expires = datetime.datetime.now(datetime.UTC) + datetime.timedelta(days=days)
     try:
         make_private_dir(root)
-        _write_all(root, robot, identities, users, list(hosts), days, expires)
+        _write_all(root, robot, identities, users, hosts, days, expires)
     except OSError as exc:
         raise KeystoreError(f"{exc.filename or root}: {exc.strerror}", usage=False) from None
     except ValueError as exc:
@@ -232,16 +251,22 @@ def _sample_keys_json(robot: str, keys: dict[str, str]) -> str:
 
 def load_sample_keys(path: str | Path) -> dict[str, bytes]:
     """The HMAC keys of a ``sample-keys.json`` (or of a key store folder: its gateway's
-    keys; or of a role folder), by sensor sample key."""
+    keys; or of a role folder), by sensor sample key. :class:`KeystoreError` if ``path``
+    is neither a folder nor a regular file (a device, a FIFO), or the file is larger than
+    :data:`MAX_SAMPLE_KEYS_BYTES`, not JSON or not a sample-keys file."""
     path = Path(path)
     if path.is_dir():
         path = path / "gateway" / SAMPLE_KEYS if (path / MANIFEST).exists() else path / SAMPLE_KEYS
+    elif path.exists() and not path.is_file():
+        raise KeystoreError(
+            f"sample keys {path}: not a file; allowed: a key store folder, a role folder or "
+            f"its {SAMPLE_KEYS}"
+        )
     try:
-        data = json.loads(path.read_text())
-    except OSError as exc:
-        raise KeystoreError(f"sample keys {path}: cannot read ({exc.strerror})") from None
-    except (ValueError, RecursionError) as exc:  # json nests by recursion
-        raise KeystoreError(f"sample keys {path}: not JSON ({exc})") from None
+        text = read_text_file(path, MAX_SAMPLE_KEYS_BYTES)
+        data = parse_text(text, path, json.loads, "JSON")
+    except ValueError as exc:  # unreadable, too large, not UTF-8, not JSON, too deep
+        raise KeystoreError(f"sample keys {exc}") from None
     if not isinstance(data, dict) or data.get("schema") != SAMPLE_KEYS_SCHEMA:
         raise KeystoreError(f"sample keys {path}: not a {SAMPLE_KEYS_SCHEMA} file")
     keys = data.get("keys")

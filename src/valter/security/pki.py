@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import datetime
 import ipaddress
+import re
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -22,6 +23,34 @@ from cryptography import x509
 from cryptography.hazmat.primitives import hashes, serialization
 from cryptography.hazmat.primitives.asymmetric import ec
 from cryptography.x509.oid import ExtendedKeyUsageOID, NameOID
+
+#: What a host name in a certificate may be (:func:`check_host`).
+HOST_ALLOWED = (
+    "an IP address, or a DNS name of at most 253 characters: dot-separated labels of "
+    "1-63 letters, digits and inner hyphens (RFC 1123), the last not all digits, no "
+    "wildcard"
+)
+_LABEL = re.compile(r"[A-Za-z0-9](?:[A-Za-z0-9-]{0,61}[A-Za-z0-9])?")
+
+
+def check_host(name: str) -> str:
+    """``name`` if it can be a subject alternative name of the certificates (an IP
+    address, or a host name as RFC 1123 section 2.1 allows), else ValueError naming it
+    and :data:`HOST_ALLOWED`."""
+    try:
+        ipaddress.ip_address(name)
+        return name
+    except ValueError:
+        pass
+    labels = name.split(".")
+    if not (
+        0 < len(name) <= 253
+        and all(_LABEL.fullmatch(label) for label in labels)
+        and not labels[-1].isdigit()
+    ):
+        shown = repr(name) if len(name) <= 80 else f"{name[:60]!r}... ({len(name)} characters)"
+        raise ValueError(f"host {shown}; allowed: {HOST_ALLOWED}")
+    return name
 
 
 @dataclass(frozen=True)

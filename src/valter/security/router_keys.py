@@ -44,6 +44,7 @@ from valter.security.keystore import (
     SAMPLE_KEYS,
     KeystoreError,
     _sample_keys_json,
+    check_hosts,
     parse_sensor,
 )
 
@@ -133,7 +134,7 @@ def init_router_keystore(
 ) -> RouterDeployment:
     """Generate the credentials of ``arms`` (each with every sensor ``KIND/ID`` of
     ``sensors``) and their router into ``root``; :class:`KeystoreError` says why not."""
-    from valter.security.pki import issue, make_ca
+    from valter.security.pki import check_host, issue, make_ca
 
     root = Path(root).absolute()
     if not (isinstance(days, int) and 1 <= days <= 3650):
@@ -148,7 +149,12 @@ def init_router_keystore(
         raise KeystoreError(f"arms {list(arms)}; allowed: one or more distinct robot names")
     # the clients check the router's certificate against the host they connect to
     router_host = router[len("tls/") :].rsplit(":", 1)[0].strip("[]")
-    hosts = list(hosts) + ([router_host] if router_host not in (*hosts, *LOOPBACK) else [])
+    hosts = check_hosts(hosts)
+    try:
+        check_host(router_host)
+    except ValueError as exc:
+        raise KeystoreError(f"router endpoint {router!r}: {exc}") from None
+    hosts += [router_host] if router_host not in (*hosts, *LOOPBACK) else []
     parsed = [parse_sensor(s) for s in sensors]
     if not parsed:
         raise KeystoreError("no sensor; allowed: at least one KIND/ID")

@@ -127,7 +127,12 @@ class SensorPlugin(ABC):
             if not 0 < args.rate <= 1e5:
                 raise ValueError(f"--rate {args.rate:g}; allowed: 0 < HZ <= 100000")
             key = sensor_key(args.robot, cls.kind, args.sensor_id)
-            signer = SampleSigner.from_keystore(args.sample_key, key) if args.sample_key else None
+            signer = None
+            if args.sample_key:
+                try:
+                    signer = SampleSigner.from_keystore(args.sample_key, key)
+                except ValueError as exc:  # KeystoreError: unreadable, too large, no key
+                    raise ValueError(f"--sample-key: {exc}") from None
             config = session_config(args.zenoh_config, args.listen, args.connect)
             exposed = exposure_problem_of_config(config)
             if exposed and not args.insecure:
