@@ -45,6 +45,8 @@ DEFAULT_OUT = Path("demo-out")
 #: what the scenario allows: the true cylinder's displacement (mm) and tilt (degrees)
 MAX_OFFSET_MM = 20.0
 MAX_TILT_DEG = 10.0
+#: the probe's range noise the scenario allows (mm, one standard deviation)
+MAX_NOISE_MM = 5.0
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -94,10 +96,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "with 2 the joints it extrapolates are millimetres off while ALTER turns the wrist",
     )
     p.add_argument(
-        "--noise-mm", type=float, default=0.02, help="probe range noise, mm (default 0.02)"
+        "--noise-mm", type=float, default=0.02, help="probe range noise, mm, 0..5 (default 0.02)"
     )
     p.add_argument(
-        "--dropout", type=float, default=0.0, help="probability of a lost echo (default 0)"
+        "--dropout", type=float, default=0.0, help="probability of a lost echo, 0..1 (default 0)"
     )
     p.add_argument(
         "--reply-lead",
@@ -129,6 +131,13 @@ def check_args(args: argparse.Namespace) -> str | None:
         return f"--bump-mm {args.bump_mm}; allowed: a finite number in [-5, 5] mm"
     if not 0 <= args.seed < 2**32:
         return f"--seed {args.seed}; allowed: 0..4294967295"
+    if not (math.isfinite(args.noise_mm) and 0 <= args.noise_mm <= MAX_NOISE_MM):
+        return f"--noise-mm {args.noise_mm}; allowed: a finite number in [0, {MAX_NOISE_MM:g}] mm"
+    if not 0 <= args.dropout <= 1:  # also refuses nan
+        return f"--dropout {args.dropout}; allowed: a probability in [0, 1]"
+    line = _line_problem(args)
+    if line:
+        return line
     out: Path = args.out
     if out.exists() and not out.is_dir():
         return f"--out {out} is not a folder"
@@ -136,6 +145,23 @@ def check_args(args: argparse.Namespace) -> str | None:
     if out.is_dir() and any(out.iterdir()) and not any(m.exists() for m in marks):
         # the demo replaces its own files (recordings, plots, summary): never someone else's
         return f"--out {out} holds files of something else; give a new or empty folder"
+    return None
+
+
+def _line_problem(args: argparse.Namespace) -> str | None:
+    """Why ``--feedback-joints`` and ``--reply-lead`` do not fit ``--baud`` (the
+    emulator's rules: protocols/val2-alter.md TIM-5), or None."""
+    from valter.protocol.timing import budget, check_fits
+
+    if not 0 <= args.feedback_joints <= 6:
+        return f"--feedback-joints {args.feedback_joints}; allowed: 0..6"
+    if args.reply_lead is not None and not 1 <= args.reply_lead <= 4:
+        return f"--reply-lead {args.reply_lead}; allowed: 1..4 cycles"
+    try:
+        line = budget(args.baud, feedback_joints=args.feedback_joints, reply_lead=args.reply_lead)
+        check_fits(line)
+    except ValueError as exc:
+        return f"--baud {args.baud} --feedback-joints {args.feedback_joints}: {exc}"
     return None
 
 

@@ -51,6 +51,11 @@ class ProbeModel:
         )  # fmt: skip
         check(self, NON_NEGATIVE, "noise_mm", "noise_amplitude", "latency_ms", "latency_jitter_ms")
         check(self, FRACTION, "echo_threshold", "dropout")
+        if self.noise_mm > self.max_range_mm:  # a wider spread overflows the echo's time
+            raise ValueError(
+                f"noise_mm is {self.noise_mm!r}; allowed: at most max_range_mm "
+                f"({self.max_range_mm:g})"
+            )
         if not 100 <= self.sound_speed_m_s <= 1e4:
             raise ValueError(f"sound_speed_m_s is {self.sound_speed_m_s!r}; allowed: 100..10000")
         if self.model not in MODELS:
