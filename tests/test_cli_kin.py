@@ -84,9 +84,6 @@ def test_ik_config_all_and_json(capsys: pytest.CaptureFixture[str]) -> None:
     [
         (["ik", "5000", "0", "400", "0", "90", "0"], "outside the arm's reach"),
         (["ik", "0", "-150.051", "1000", "0", "90", "0"], "*Shoulder singularity*"),
-        (["fk", "0", "0", "0", "0", "x", "0"], "J5 is not a number: 'x'"),
-        (["fk", "0", "0", "nan", "0", "0", "0"], "J3 must be finite"),
-        (["fk", "0", "0", "0", "0", "0", "0", "--tool", "1,2,3"], "--tool: a location needs 6"),
     ],
 )
 def test_problems_give_one_line_and_exit_1(
@@ -94,6 +91,25 @@ def test_problems_give_one_line_and_exit_1(
 ) -> None:
     code, out, err = run(capsys, *argv)
     assert (code, out) == (1, "")
+    assert message in err and err.count("\n") == 1
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (["fk", "0", "0", "0", "0", "x", "0"], "J5 is not a number: 'x'"),
+        (["fk", "0", "0", "nan", "0", "0", "0"], "J3 must be finite"),
+        (["ik", "600", "0", "600", "0", "90", "inf"], "T must be finite"),
+        (["fk", "0", "0", "0", "0", "0", "0", "--tool", "1,2,3"], "--tool: a location needs 6"),
+        (["fk", "0", "0", "0", "0", "0", "0", "--tool", "0,0,nan,0,0,0"], "--tool: "),
+    ],
+)
+def test_bad_numbers_are_bad_usage_one_line_exit_2(
+    capsys: pytest.CaptureFixture[str], argv: list[str], message: str
+) -> None:
+    """README: 2 is bad usage; a number that is not a finite number is one (issue 11)."""
+    code, out, err = run(capsys, *argv)
+    assert (code, out) == (2, "")
     assert message in err and err.count("\n") == 1
 
 

@@ -9,8 +9,9 @@ Negative numbers work as they are (``valter kin fk 0 -45 ...``); a negative numb
 with an exponent needs ``--`` before the numbers, after all options
 (``valter kin fk --json -- -1e-3 0 0 0 30 0``).
 
-Exit codes: 0 ok; 1 bad numbers, an unreachable or singular location, or a joint limit (a
-one-line message on stderr); 2 bad usage (wrong count, unknown option or keyword).
+Exit codes: 0 ok; 1 an unreachable or singular location, or a joint limit (a one-line
+message on stderr); 2 bad usage: a wrong count, an unknown option or keyword, or a number
+that is not one or not finite (NaN, inf), in the arguments or ``--tool``.
 """
 
 from __future__ import annotations
@@ -44,7 +45,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         parents=[common],
         help="joints (degrees) -> X Y Z O A T",
         description="Print X Y Z O A T (mm, degrees) of the tool point for joints J1..J6 "
-        "(degrees, DH convention). Exit codes: 0 ok, 1 bad number or joint limit, 2 usage.",
+        "(degrees, DH convention). Exit codes: 0 ok, 1 joint limit, 2 usage (including a "
+        "number that is not one or not finite).",
     )
     fk.add_argument("joints", nargs=6, metavar="J", help="joint angles J1 .. J6 in degrees")
     fk.set_defaults(func=run_fk)
@@ -53,8 +55,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         parents=[common],
         help="X Y Z O A T -> joints (degrees)",
         description="Print the joint solution(s) (degrees) putting the tool point at "
-        "X Y Z O A T (mm, degrees, WORLD). Exit codes: 0 ok, 1 bad number, unreachable, "
-        "singular or beyond the joint limits, 2 usage.",
+        "X Y Z O A T (mm, degrees, WORLD). Exit codes: 0 ok, 1 unreachable, singular or "
+        "beyond the joint limits, 2 usage (including a number that is not one or not "
+        "finite).",
     )
     ik.add_argument("location", nargs=6, metavar="V", help="X Y Z (mm) O A T (degrees)")
     ik.add_argument(
@@ -81,9 +84,9 @@ def _numbers(words: list[str], names: list[str]) -> list[float]:
         try:
             value = float(word)
         except ValueError:
-            raise _Problem(f"{name} is not a number: {word!r}", 1) from None
+            raise _Problem(f"{name} is not a number: {word!r}", 2) from None
         if not math.isfinite(value):
-            raise _Problem(f"{name} must be finite, got {word!r}", 1)
+            raise _Problem(f"{name} must be finite, got {word!r}", 2)
         values.append(value)
     return values
 
@@ -96,7 +99,7 @@ def _arm(args: argparse.Namespace):  # -> Puma560, imported lazily
         try:
             tool = Location.parse(args.tool)
         except ValueError as error:
-            raise _Problem(f"--tool: {error}", 1) from None
+            raise _Problem(f"--tool: {error}", 2) from None
     return Puma560(tool=tool, wrist_limits=not args.no_wrist_limits)
 
 

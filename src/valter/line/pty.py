@@ -48,8 +48,16 @@ class PtyLine(Line):
             with contextlib.suppress(FileNotFoundError):
                 if tmp.is_symlink():
                     tmp.unlink()
-            tmp.symlink_to(self.path)
-            tmp.replace(self.link)
+            made = False
+            try:
+                tmp.symlink_to(self.path)
+                made = True
+                tmp.replace(self.link)
+            except OSError as exc:  # a read-only or foreign folder
+                if made:
+                    tmp.unlink()
+                self._close_fds()
+                raise LineError(f"pty link {self.link}: cannot create ({exc.strerror})") from None
 
     def fileno(self) -> int:
         return self._master
@@ -88,7 +96,10 @@ class PtyLine(Line):
 
 
 def _check_replaceable(link: Path) -> None:
-    """ValueError unless ``link`` is absent or a symlink into /dev/pts."""
+    """ValueError unless ``link`` is absent or a symlink into /dev/pts, in an existing
+    folder."""
+    if not link.parent.is_dir():
+        raise ValueError(f"pty link {link}: {link.parent} is not an existing folder")
     if not link.is_symlink():
         if link.exists():
             raise ValueError(
