@@ -9,6 +9,8 @@ pipe whose reader has gone, or no descriptor at all.
 
 from __future__ import annotations
 
+import importlib
+import json
 import os
 import random
 import resource
@@ -26,6 +28,9 @@ GATEWAY = [PY, "-m", "gateway.cli"]
 ULTRASOUND = [PY, "-m", "valter.sensors.ultrasound"]
 EMU = [*EMULATOR, "--pty", "--no-truth"]
 REPO = Path(__file__).resolve().parent.parent
+#: the modules whose ``main(argv)`` a row may call in this process (the gateway's sets
+#: up logging and the allocator, so it runs as a child)
+IN_PROCESS = ("valter.cli", "emulator.cli", "valter.sensors.ultrasound")
 
 
 @dataclass(frozen=True)
@@ -38,6 +43,18 @@ class Row:
     stdout: str = "pipe"
 
     @property
+    def in_process(self) -> bool:
+        """Run by calling the command's ``main`` here (cheap: no interpreter start-up):
+        a row whose stdout is a pipe, of a command that is refused before it starts any
+        work, and that reads no endless device (a regression would then hang the test
+        run instead of timing out one child)."""
+        return (
+            self.stdout == "pipe"
+            and self.argv[2] in IN_PROCESS
+            and not any(a.startswith("/dev/") for a in self.argv)
+        )
+
+    @property
     def id(self) -> str:
         words = [Path(a).name if a.startswith("{tmp}") else a for a in self.argv[2:]]
         return f"{' '.join(words)} >{self.stdout}"[:90]
@@ -45,6 +62,7 @@ class Row:
 
 def rows() -> list[Row]:
     t = "{tmp}"
+    conf = (*VALTER, "conformance", "--role", "host")
     table = [
         # valter-emulator (issue 11 items 4 and 9)
         Row((*EMU, "--drop-rate", "nan"), 2),
@@ -62,6 +80,9 @@ def rows() -> list[Row]:
         Row((*EMU, "--program", f"{t}/garbage.bin"), 2),
         Row((*EMU, "--pty-link", f"{t}/precious.txt"), 2),
         Row((*EMU, "--pty-link", f"{t}/to-passwd"), 2),
+        Row((*EMU, "--pty-link", f"{t}/nodir/ttyVAL"), 2),  # not "[Errno 2] ... .tmp"
+        Row((*EMU, "--program", "/dev/zero"), 2),  # bounded, not read until MemoryError
+        Row((*EMU, "--program", "/dev/urandom"), 2),
         Row((*EMU, "--clock", "lockstep"), 1, "closed"),
         Row((*EMU, "--clock", "lockstep", "--json-events"), 1, "full"),
         Row((*EMU, "--clock", "lockstep", "--json-events"), 1, "gone"),
@@ -83,14 +104,15 @@ def rows() -> list[Row]:
         Row((*VALTER, "report", f"{t}/flipped.mcap"), 1),
         Row((*VALTER, "report", f"{t}/run.mcap"), 1, "closed"),
         Row((*VALTER, "report", f"{t}/run.mcap", "--json"), 1, "full"),
-        # valter kin
-        Row((*VALTER, "kin", "fk", "nan", "0", "0", "0", "0", "0"), 1),
-        Row((*VALTER, "kin", "fk", "inf", "0", "0", "0", "0", "0"), 1),
+        # valter kin: a number that is not a finite number is bad usage; 1e308 is a
+        # number, beyond the joint limits (a runtime problem)
+        Row((*VALTER, "kin", "fk", "nan", "0", "0", "0", "0", "0"), 2),
+        Row((*VALTER, "kin", "fk", "inf", "0", "0", "0", "0", "0"), 2),
         Row((*VALTER, "kin", "fk", "1e308", "0", "0", "0", "0", "0"), 1),
-        Row((*VALTER, "kin", "fk", "x", "0", "0", "0", "0", "0"), 1),
+        Row((*VALTER, "kin", "fk", "x", "0", "0", "0", "0", "0"), 2),
         Row((*VALTER, "kin", "fk", "0", "0", "0"), 2),
         Row(
-            (*VALTER, "kin", "ik", "--tool", "nan,0,0,0,0,0", "600", "0", "600", "0", "90", "0"), 1
+            (*VALTER, "kin", "ik", "--tool", "nan,0,0,0,0,0", "600", "0", "600", "0", "90", "0"), 2
         ),
         Row((*VALTER, "kin", "fk", "0", "45", "-180", "0", "45", "0"), 1, "closed"),
         Row((*VALTER, "kin", "fk", "0", "45", "-180", "0", "45", "0"), 1, "full"),
@@ -110,6 +132,9 @@ def rows() -> list[Row]:
         Row((*ULTRASOUND, "--workpiece", f"@{t}/missing.json"), 2),
         Row((*ULTRASOUND, "--workpiece", f"@{t}"), 2),
         Row((*ULTRASOUND, "--workpiece", f"@{t}/garbage.bin"), 2),
+        Row((*ULTRASOUND, "--sample-key", "/dev/zero"), 2),
+        Row((*ULTRASOUND, "--sample-key", f"{t}/garbage.bin"), 2),
+        Row((*ULTRASOUND, "--noise-mm", "1e308"), 2),  # was inf - inf = nan while sampling
         # valter-gateway: config (wt/lib), --replay (wt/gw), ports (wt/lib), summary
         Row((*GATEWAY, "--config", f"{t}/missing.toml"), 2),
         Row((*GATEWAY, "--config", t), 2),
@@ -121,6 +146,11 @@ def rows() -> list[Row]:
         Row((*GATEWAY, "--replay", f"{t}/garbage.bin"), 2),
         Row((*GATEWAY, "--replay", f"{t}/flipped.mcap"), 1),
         Row((*GATEWAY, "--port", "bogus://x", "--duration-s", "1"), 2),
+        Row((*GATEWAY, "--port", "/dev/null", "--record", t), 2),
+        Row((*GATEWAY, "--port", "/dev/null", "--record", f"{t}/nodir/run.mcap"), 2),
+        Row((*GATEWAY, "--port", "/dev/null", "--timing-log", t), 2),
+        Row((*GATEWAY, "--port", "/dev/null", "--keystore", "/dev/zero"), 2),
+        Row((*GATEWAY, "--port", "/dev/null", "--keystore", f"{t}/garbage.bin"), 2),
         Row((*GATEWAY, "--port", "socket://localhost:notaport", "--duration-s", "1"), 2),
         Row(
             (*GATEWAY, "--port", f"{t}/missing-tty", "--duration-s", "0.3", "--json-summary"),
@@ -133,6 +163,23 @@ def rows() -> list[Row]:
         Row((*VALTER, "demo", "--tilt-deg", "inf"), 2),
         Row((*VALTER, "demo", "--seed", "-1"), 2),
         Row((*VALTER, "demo", "--rings", "x"), 2),
+        Row((*VALTER, "demo", "--dropout", "nan"), 2),
+        Row((*VALTER, "demo", "--dropout", "2"), 2),
+        Row((*VALTER, "demo", "--noise-mm", "-1"), 2),
+        Row((*VALTER, "demo", "--noise-mm", "1e308"), 2),
+        Row((*VALTER, "demo", "--feedback-joints", "7"), 2),
+        Row((*VALTER, "demo", "--feedback-joints", "6", "--baud", "9600"), 2),
+        Row((*VALTER, "demo", "--reply-lead", "9"), 2),
+        # valter keys init --host: a DNS name (RFC 1123) or an IP address
+        Row((*VALTER, "keys", "init", f"{t}/keys", "--host", ""), 2),
+        Row((*VALTER, "keys", "init", f"{t}/keys", "--host", "bad host name!"), 2),
+        Row((*VALTER, "keys", "init", f"{t}/keys", "--host", "*"), 2),
+        Row((*VALTER, "keys", "init", f"{t}/keys", "--host", "h" * 5000), 2),
+        Row((*VALTER, "keys", "init", f"{t}/keys", "--arm", "a1", "--router", "tls/a b:7447"), 2),
+        # valter conformance --junit: checked before the run (a full disk: test below)
+        Row((*conf, "--pty-link", f"{t}/l", "--junit", t), 2),
+        Row((*conf, "--pty-link", f"{t}/l", "--junit", f"{t}/nodir/junit.xml"), 2),
+        Row((*conf, "--pty-link", f"{t}/nodir/l"), 2),
         # valter cscan: a threshold or gate that would give a clean "no flaws", an
         # unbounded --planted file; refused before the recording is read
         Row((*VALTER, "cscan", f"{t}/x.mcap", "--threshold", "nan"), 2),
@@ -190,6 +237,20 @@ def flip_a_chunk(path: Path) -> bytes:
     return bytes(data)
 
 
+def run_in_process(row: Row, tmp: Path, capsys, monkeypatch) -> subprocess.CompletedProcess[str]:
+    """The row run by its module's ``main`` in this process, in ``tmp``; SystemExit (an
+    argparse usage error) is its exit code. An exception escapes and fails the test."""
+    argv = [a.replace("{tmp}", str(tmp)) for a in row.argv]
+    monkeypatch.chdir(tmp)
+    main = importlib.import_module(argv[2]).main
+    try:
+        code = main(argv[3:])
+    except SystemExit as stop:
+        code = stop.code if isinstance(stop.code, int) else 2
+    out, err = capsys.readouterr()
+    return subprocess.CompletedProcess(argv, code, out, err)
+
+
 def run_row(row: Row, tmp: Path) -> subprocess.CompletedProcess[str]:
     argv = [a.replace("{tmp}", str(tmp)) for a in row.argv]
     kwargs: dict = {}
@@ -230,8 +291,13 @@ def _param(row: Row):
 
 
 @pytest.mark.parametrize("row", [_param(r) for r in rows()])
-def test_bad_input_gives_one_line_and_the_documented_exit_code(row: Row, scratch: Path):
-    done = run_row(row, scratch)
+def test_bad_input_gives_one_line_and_the_documented_exit_code(
+    row: Row, scratch: Path, capsys, monkeypatch
+):
+    if row.in_process:
+        done = run_in_process(row, scratch, capsys, monkeypatch)
+    else:
+        done = run_row(row, scratch)
     assert "Traceback" not in done.stderr, done.stderr[-3000:]
     assert done.returncode == row.code, (done.returncode, done.stderr[-2000:])
     said = done.stderr.splitlines() + (done.stdout or "").splitlines()
@@ -240,6 +306,8 @@ def test_bad_input_gives_one_line_and_the_documented_exit_code(row: Row, scratch
     assert all(len(line) <= 400 for line in messages), max(messages, key=len)[:600]
     assert (scratch / "precious.txt").read_text() == "not the emulator's\n"
     assert os.readlink(scratch / "to-passwd") == "/etc/passwd"
+    # refused before any work: no demo output, no key store, no junit file
+    assert not {"demo-out", "keys", "l", "nodir"} & {p.name for p in scratch.iterdir()}
 
 
 def test_decode_reads_an_endless_device_in_bounded_memory():
@@ -291,3 +359,22 @@ def test_a_pty_link_the_emulator_made_is_removed_at_exit_and_nothing_else(tmp_pa
             proc.wait()
         proc.stdout.close()
         proc.stderr.close()
+
+
+def test_a_junit_file_that_cannot_be_written_fails_after_the_results_are_printed(
+    tmp_path, capsys, monkeypatch
+):
+    """``--junit /dev/full`` passes the check made before the run (a device can be
+    written); the write at the end fails: the JSON results are on stdout all the same, and
+    the failure is one line naming the flag and the cause, exit 1 (the role's run itself
+    is skipped here: what it finds is not what this test is about)."""
+    from valter.cli import main
+    from valter.conformance.as_controller import ControllerRole
+
+    monkeypatch.setattr(ControllerRole, "run", lambda self: None)
+    argv = ["conformance", "--role", "host", "--pty-link", str(tmp_path / "l")]
+    code = main([*argv, "--json", "--junit", "/dev/full"])
+    out, err = capsys.readouterr()
+    assert code == 1, err
+    assert "figures" in json.loads(out)
+    assert err == "valter conformance: --junit /dev/full: No space left on device\n"
