@@ -11,12 +11,12 @@ manual page was available): locations in mm and degrees, joints in degrees, DH c
 
 from __future__ import annotations
 
+import errno
 from collections.abc import Callable
-from pathlib import Path
 
 from emulator.controller import Controller
 from emulator.events import AlterEnded, AlterStarted, ControllerError, Event, ProgramEnded, Typed
-from emulator.program import ProgramError
+from emulator.program import MAX_PROGRAM_BYTES, ProgramError
 from valter.protocol.messages import AlterMode
 
 PROMPT = "."
@@ -39,7 +39,13 @@ _COLUMN = 10
 
 
 def _read_text(path: str) -> str:
-    return Path(path).read_text(encoding="ascii", errors="replace")
+    """The file's text, at most :data:`MAX_PROGRAM_BYTES` (OSError EFBIG beyond: a LOAD
+    of /dev/zero must not stall the controller's loop filling its memory)."""
+    with open(path, "rb") as f:
+        data = f.read(MAX_PROGRAM_BYTES + 1)
+    if len(data) > MAX_PROGRAM_BYTES:
+        raise OSError(errno.EFBIG, f"larger than {MAX_PROGRAM_BYTES} bytes")
+    return data.decode("ascii", errors="replace")
 
 
 def _row(values: tuple[float, ...] | list[float]) -> str:

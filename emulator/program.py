@@ -39,6 +39,10 @@ from emulator.statements import (
 )
 
 SHOWN_CHARS = 80  # of a bad statement, in an error message
+#: Longest program file read (``--program``, the terminal's LOAD), in bytes; /dev/zero,
+#: /dev/urandom or a wrong file is refused after reading this much instead of filling
+#: the memory.
+MAX_PROGRAM_BYTES = 4 * 1_048_576
 
 
 class ProgramError(ValueError):

@@ -15,7 +15,7 @@ from emulator.monitor import Monitor
 from emulator.offset import AlterLimits
 from emulator.options import EmulatorOptions
 from emulator.ports import OutputLine, PortError, PtyPort, open_serial
-from emulator.program import ProgramError
+from emulator.program import MAX_PROGRAM_BYTES, ProgramError
 from emulator.runner import Emulator
 from emulator.serial_side import SerialSide
 from emulator.session import ControllerSession
@@ -26,10 +26,6 @@ from valter.entry import EXIT_FAILURE, EXIT_USAGE
 from valter.kinematics import KinematicsError, Location, Puma560
 from valter.protocol import Link
 from valter.protocol.timing import Budget, budget, check_fits
-
-#: Longest ``--program`` file read, in bytes; /dev/zero, /dev/urandom or a wrong file is
-#: refused after reading this much instead of filling the memory.
-MAX_PROGRAM_BYTES = 4 * 1_048_576
 
 
 class SetupError(Exception):

@@ -176,6 +176,12 @@ def rows() -> list[Row]:
         Row((*VALTER, "keys", "init", f"{t}/keys", "--host", "*"), 2),
         Row((*VALTER, "keys", "init", f"{t}/keys", "--host", "h" * 5000), 2),
         Row((*VALTER, "keys", "init", f"{t}/keys", "--arm", "a1", "--router", "tls/a b:7447"), 2),
+        # valter router: a device as --credentials, a folder or a full disk as --write-acl
+        Row((*VALTER, "router", "--arm", "a1", "--credentials", "/dev/zero"), 2),
+        Row((*VALTER, "router", "--arm", "a1", "--write-acl", t), 2),
+        Row((*VALTER, "router", "--arm", "a1", "--write-acl", "/dev/full"), 1),
+        # valter plan: a planned path file is read bounded (a bad file is exit 1 there)
+        Row((*VALTER, "plan", "check", "/dev/zero"), 1),
         # valter conformance --junit: checked before the run (a full disk: test below)
         Row((*conf, "--pty-link", f"{t}/l", "--junit", t), 2),
         Row((*conf, "--pty-link", f"{t}/l", "--junit", f"{t}/nodir/junit.xml"), 2),

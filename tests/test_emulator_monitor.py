@@ -106,3 +106,12 @@ def test_event_lines():
     error = ControllerError(ErrorCode.JOINT_LIMIT, "*Joint 5 at limit*: ...", 5)
     assert format_event(error) == "*Joint 5 at limit*: ..."
     assert format_event(AlterEnded(EndReason.HOST_REQUEST, 3)) == "ALTER off: host request"
+
+
+def test_load_of_an_endless_device_is_refused_after_a_bounded_read():
+    """LOAD /dev/zero from the terminal (default file reader) is one VAL-II style error
+    naming the limit, not a read that stalls the controller until memory runs out."""
+    monitor = Monitor(Controller(Puma560()))
+    assert monitor.handle("LOAD /dev/zero") == (
+        "*File not found* /dev/zero: larger than 4194304 bytes"
+    )

@@ -70,13 +70,16 @@ def guarded(body, prog: str = PROG) -> int:
 
 
 def load_path(file: Path):
+    from valter.argv import read_text_file
     from valter.planning.export import path_from_dict
 
     try:
-        data = json.loads(file.read_text(encoding="utf-8"))
-    except OSError as exc:
-        raise CliError(f"cannot read {file}: {exc.strerror}", EXIT_PROBLEM) from None
-    except (UnicodeDecodeError, json.JSONDecodeError, RecursionError) as exc:  # deep nesting
+        text = read_text_file(file)  # bounded: /dev/zero is refused, not read forever
+    except ValueError as exc:  # unreadable, too large, not UTF-8
+        raise CliError(str(exc), EXIT_PROBLEM) from None
+    try:
+        data = json.loads(text)
+    except (json.JSONDecodeError, RecursionError) as exc:  # deep nesting
         raise CliError(f"{file} is not a planned path (JSON): {exc}", EXIT_PROBLEM) from None
     try:
         return path_from_dict(data)

@@ -44,13 +44,19 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     reg.set_defaults(func=run_register)
 
 
+#: Longest measured-points file read (bytes): ~400,000 points of ~40 characters a line.
+MAX_POINTS_BYTES = 16 * 1_048_576
+
+
 def _read_points(file: Path):
     import numpy as np
 
+    from valter.argv import read_text_file
+
     try:
-        text = file.read_text(encoding="utf-8")
-    except OSError as exc:
-        raise CliError(f"cannot read {file}: {exc.strerror}", EXIT_PROBLEM) from None
+        text = read_text_file(file, MAX_POINTS_BYTES)  # /dev/zero is refused, not read forever
+    except ValueError as exc:  # unreadable, too large, not UTF-8
+        raise CliError(str(exc), EXIT_PROBLEM) from None
     rows = []
     for number, line in enumerate(text.splitlines(), 1):
         words = [w for w in line.replace(",", " ").split() if w]

@@ -20,7 +20,8 @@ Prints one JSON line when ready (zid, listen endpoints, users), runs until SIGIN
 SIGTERM, then prints one JSON line with what Zenoh refused (sessions without valid
 credentials, messages the access control dropped: docs/security.md); while it runs, a
 query on valter/_router/refusals (any user of the deployment) answers the same.
-Exit codes: 0 stopped cleanly, 1 the router could not start, 2 bad usage.
+Exit codes: 0 stopped cleanly (or --write-acl written), 1 the router could not start or
+--write-acl could not be written, 2 bad usage.
 """
 
 from __future__ import annotations
@@ -32,6 +33,7 @@ import stat
 import sys
 from pathlib import Path
 
+from valter.argv import check_output_file, read_text_file
 from valter.entry import stop_on_signals
 
 
@@ -122,9 +124,14 @@ def _plan_keystore(args: argparse.Namespace) -> tuple[dict[str, list[tuple[str, 
 def _check_credentials(path: Path, users: list[str]) -> None:
     try:
         mode = path.stat().st_mode
-        text = path.read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ValueError(f"--credentials {path}: cannot read ({exc})") from None
+    except OSError as exc:
+        raise ValueError(f"--credentials {path}: cannot read ({exc.strerror})") from None
+    if not stat.S_ISREG(mode):
+        raise ValueError(f"--credentials {path}: not a file; allowed: a USER:PASSWORD file")
+    try:
+        text = read_text_file(path)  # bounded: /dev/zero is refused, not read forever
+    except ValueError as exc:
+        raise ValueError(f"--credentials {exc}") from None
     if mode & (stat.S_IRWXG | stat.S_IRWXO):
         raise ValueError(f"--credentials {path}: readable by others; allowed: mode 0600")
     known = {line.split(":", 1)[0] for line in text.splitlines() if ":" in line}
@@ -142,9 +149,15 @@ def run(args: argparse.Namespace) -> int:
         by = "cert" if args.keystore is not None else "user"
         acl = access_control(arms, by, args.ros_domain or [0]) if arms else None
         if args.write_acl:
-            args.write_acl.write_text(
-                json.dumps({"access_control": acl, "users": users}, indent=1) + "\n"
-            )
+            check_output_file(args.write_acl, "--write-acl")
+            text = json.dumps({"access_control": acl, "users": users}, indent=1) + "\n"
+            try:
+                args.write_acl.write_text(text)
+            except OSError as exc:  # a full disk
+                print(
+                    f"valter router: --write-acl {args.write_acl}: {exc.strerror}", file=sys.stderr
+                )
+                return 1
             return 0
         if args.credentials is not None:
             _check_credentials(args.credentials, users)
