@@ -182,6 +182,7 @@ def rows() -> list[Row]:
         Row((*VALTER, "router", "--arm", "a1", "--write-acl", "/dev/full"), 1),
         # valter plan: a planned path file is read bounded (a bad file is exit 1 there)
         Row((*VALTER, "plan", "check", "/dev/zero"), 1),
+        Row((*VALTER, "plan", "mesh", f"{t}/part.stl", "--coverage-png", t), 2),  # before work
         # valter conformance --junit: checked before the run (a full disk: test below)
         Row((*conf, "--pty-link", f"{t}/l", "--junit", t), 2),
         Row((*conf, "--pty-link", f"{t}/l", "--junit", f"{t}/nodir/junit.xml"), 2),

@@ -86,10 +86,11 @@ def test_panel_program_runs_unchanged_in_the_emulator(part_dir, tmp_path, capsys
     out = tmp_path / "panel.v2"
     argv = ["plan", "mesh", str(part_dir / "panel.stl"), "--yaw", "90", "--index", "20",
             "--step", "10", "--surface-speed", "40", "--alter-mode", "2", "--out", str(out),
-            "--coverage-png", str(tmp_path / "cov.png")]  # fmt: skip
+            "--coverage-png", str(tmp_path / "cov")]  # fmt: skip
     assert main(argv) == 0
     assert "coverage" in capsys.readouterr().err
-    assert (tmp_path / "cov.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert (tmp_path / "cov").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"  # the name given,
+    assert not (tmp_path / "cov.png").exists()  # not matplotlib's cov.png beside it
     text = out.read_text()
     assert f"; model: {part_dir / 'panel.stl'}" in text
     assert "; sha256: " in text and "index_mm=20.0" in text

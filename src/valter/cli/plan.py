@@ -267,6 +267,10 @@ def run_mesh(args: argparse.Namespace) -> int:
 
         if not 0.0 <= args.min_coverage <= 1.0:
             raise ValueError(f"--min-coverage {args.min_coverage}; allowed 0..1")
+        if args.coverage_png is not None:
+            from valter.argv import check_output_file
+
+            check_output_file(args.coverage_png, "--coverage-png")  # before the planning
         selection = Selection(
             args.cone_axis, args.cone,
             args.box[:3] if args.box else None, args.box[3:] if args.box else None,

@@ -87,5 +87,5 @@ def coverage_png(
         f"(green covered, red missed, grey not selected)", fontsize=9,
     )  # fmt: skip
     fig.tight_layout()
-    fig.savefig(file)
+    fig.savefig(file, format="png")  # to ``file`` as named: no ".png" appended
     plt.close(fig)
