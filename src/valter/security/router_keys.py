@@ -34,6 +34,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from valter.argv import read_text_file
 from valter.bus.keys import check_chunk, sensor_key
 from valter.router import ROS2_SENSOR, user_names
 from valter.security.acl import render
@@ -41,6 +42,7 @@ from valter.security.files import make_private_dir, write_private
 from valter.security.keystore import (
     KEY_BYTES,
     MANIFEST,
+    MAX_SAMPLE_KEYS_BYTES,
     SAMPLE_KEYS,
     KeystoreError,
     _sample_keys_json,
@@ -107,8 +109,8 @@ class RouterDeployment:
     def load(cls, root: str | Path) -> RouterDeployment:
         root = Path(root)
         try:
-            data = json.loads((root / MANIFEST).read_text())
-        except (OSError, ValueError, RecursionError) as exc:  # json nests by recursion
+            data = json.loads(read_text_file(root / MANIFEST, MAX_SAMPLE_KEYS_BYTES))
+        except (ValueError, RecursionError) as exc:  # unreadable, too large; json recurses
             raise KeystoreError(f"{root / MANIFEST}: no router key store ({exc})") from None
         if not isinstance(data, dict) or data.get("schema") != SCHEMA:
             raise KeystoreError(
