@@ -56,7 +56,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         default=[],
         metavar="NAME",
         help="host name or IP address the TLS certificates are also valid for (repeatable; "
-        "localhost and 127.0.0.1 always are)",
+        "localhost and 127.0.0.1 always are): an IP address or an RFC 1123 host name of at "
+        "most 253 characters, no wildcard",
     )
     init.add_argument(
         "--days", type=int, default=365, help="certificate validity in days (default: 365)"
