@@ -176,6 +176,8 @@ def rows() -> list[Row]:
         Row((*VALTER, "keys", "init", f"{t}/keys", "--host", "*"), 2),
         Row((*VALTER, "keys", "init", f"{t}/keys", "--host", "h" * 5000), 2),
         Row((*VALTER, "keys", "init", f"{t}/keys", "--arm", "a1", "--router", "tls/a b:7447"), 2),
+        Row((*VALTER, "keys", "init", f"{t}/keys", "--arm", "a1", "--router", "tls/h:port"), 2),
+        Row((*VALTER, "keys", "init", f"{t}/keys", "--arm", "a1", "--router", "tls/h:99999"), 2),
         # valter router: a device as --credentials, a folder or a full disk as --write-acl
         Row((*VALTER, "router", "--arm", "a1", "--credentials", "/dev/zero"), 2),
         Row((*VALTER, "router", "--arm", "a1", "--write-acl", t), 2),

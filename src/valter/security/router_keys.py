@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import datetime
 import json
+import re
 import secrets
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -51,6 +52,7 @@ from valter.security.keystore import (
 )
 
 SCHEMA = "valter.router-keys/1"
+_ROUTER_ENDPOINT = re.compile(r"tls/(?P<host>\[[0-9A-Fa-f:.]+\]|[^:/\[\]]+):(?P<port>[0-9]{1,5})")
 LOOPBACK = ("localhost", "127.0.0.1")  # in every certificate already
 ROUTER = "router"
 
@@ -141,8 +143,12 @@ def init_router_keystore(
     root = Path(root).absolute()
     if not (isinstance(days, int) and 1 <= days <= 3650):
         raise KeystoreError(f"certificate validity {days!r} days; allowed: 1..3650")
-    if not router.startswith("tls/"):
-        raise KeystoreError(f"router endpoint {router!r}; allowed: tls/HOST:PORT")
+    endpoint = _ROUTER_ENDPOINT.fullmatch(router)
+    if not endpoint or not 1 <= int(endpoint["port"]) <= 65535:
+        raise KeystoreError(
+            f"router endpoint {router!r}; allowed: tls/HOST:PORT, PORT 1..65535 "
+            "(an IPv6 HOST in brackets)"
+        )
     try:
         robots = [check_chunk("robot", a) for a in arms]
     except ValueError as exc:
@@ -150,7 +156,7 @@ def init_router_keystore(
     if not robots or len(set(robots)) != len(robots):
         raise KeystoreError(f"arms {list(arms)}; allowed: one or more distinct robot names")
     # the clients check the router's certificate against the host they connect to
-    router_host = router[len("tls/") :].rsplit(":", 1)[0].strip("[]")
+    router_host = endpoint["host"].strip("[]")
     hosts = check_hosts(hosts)
     try:
         check_host(router_host)
