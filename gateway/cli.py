@@ -133,10 +133,15 @@ def _verifier(keystore: str):
         raise ValueError(f"--keystore {keystore}: {exc}") from None
 
 
+def _outputs(config) -> tuple[tuple[str, str], ...]:
+    """The flags of the files the gateway writes, with their paths ("" when not given)."""
+    return (("--record", config.record), ("--timing-log", config.timing_log))
+
+
 def _output_problem(config) -> str | None:
     """Why ``--record`` or ``--timing-log`` cannot be written (a folder, a missing folder,
     a file that will not open), or None: said at start, not as a traceback later."""
-    for flag, path in (("--record", config.record), ("--timing-log", config.timing_log)):
+    for flag, path in _outputs(config):
         if path:
             try:
                 check_output_file(path, flag)
@@ -200,8 +205,9 @@ def main(argv: list[str] | None = None) -> int:
     try:
         gateway = Gateway(config, verifier)
     except OSError as exc:  # the recording or the timing log, checked above, failed now
-        where = f"{exc.filename}: {exc.strerror}" if exc.filename else str(exc)
-        print(f"valter-gateway: {where}", file=sys.stderr)
+        outputs = [f"{flag} {path}" for flag, path in _outputs(config) if path]
+        where = exc.filename or " / ".join(outputs)
+        print(f"valter-gateway: {where}: {exc.strerror or exc}", file=sys.stderr)
         return 1
     loop = _event_loop()
     try:

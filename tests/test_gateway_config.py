@@ -90,17 +90,20 @@ def test_cli_refuses_bad_config_with_exit_2(tmp_path):
 
 
 def test_unwritable_recording_is_a_runtime_failure_exit_1(tmp_path):
+    """A recording that fails when written (a full disk) is a runtime failure, one line;
+    one whose folder does not exist is a bad path, refused at start like a missing
+    --config (tests/test_cli_bad_input.py)."""
     from valter.bus import free_port
 
     run = subprocess.run(
         [
             sys.executable, "-m", "gateway.cli", "--port", "/dev/null",
-            "--record", str(tmp_path / "missing" / "run.mcap"),
-            "--listen", f"tcp/127.0.0.1:{free_port()}",
+            "--record", "/dev/full", "--listen", f"tcp/127.0.0.1:{free_port()}",
         ],
         capture_output=True, text=True, timeout=60,
     )  # fmt: skip
-    assert run.returncode == 1 and "run.mcap" in run.stderr
+    assert run.returncode == 1 and "--record /dev/full: No space left on device" in run.stderr
+    assert len(run.stderr.strip().splitlines()) == 1, run.stderr
 
 
 def test_refused_scheduling_is_a_runtime_failure_exit_1():
