@@ -102,6 +102,7 @@ def test_problems_give_one_line_and_exit_1(
         (["ik", "600", "0", "600", "0", "90", "inf"], "T must be finite"),
         (["fk", "0", "0", "0", "0", "0", "0", "--tool", "1,2,3"], "--tool: a location needs 6"),
         (["fk", "0", "0", "0", "0", "0", "0", "--tool", "0,0,nan,0,0,0"], "--tool: "),
+        (["fk", "0", "0", "0", "0", "0", "0", "--tool", "1e308,0,0,0,0,0"], "[-10000, 10000]"),
     ],
 )
 def test_bad_numbers_are_bad_usage_one_line_exit_2(

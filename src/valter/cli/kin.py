@@ -22,6 +22,8 @@ import math
 import sys
 
 PROG = "valter kin"
+#: largest --tool component (mm, degrees), the emulator's bound on its --tool
+TOOL_LIMIT = 10_000.0
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -34,7 +36,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     kin = parser.add_subparsers(dest="kin_command", required=True, metavar="{fk,ik}")
     common = argparse.ArgumentParser(add_help=False)
     common.add_argument(
-        "--tool", metavar="X,Y,Z,O,A,T", help="TOOL transform of the tool point (mm, degrees)"
+        "--tool",
+        metavar="X,Y,Z,O,A,T",
+        help="TOOL transform of the tool point (mm, degrees; each within +-10000)",
     )
     common.add_argument("--json", action="store_true", help="print one JSON object")
     common.add_argument(
@@ -100,6 +104,12 @@ def _arm(args: argparse.Namespace):  # -> Puma560, imported lazily
             tool = Location.parse(args.tool)
         except ValueError as error:
             raise _Problem(f"--tool: {error}", 2) from None
+        if any(abs(v) > TOOL_LIMIT for v in tool.as_tuple()):
+            raise _Problem(
+                f"--tool {args.tool}; allowed: each of X,Y,Z,O,A,T in "
+                f"[-{TOOL_LIMIT:g}, {TOOL_LIMIT:g}] (mm, degrees; as valter-emulator --tool)",
+                2,
+            )
     return Puma560(tool=tool, wrist_limits=not args.no_wrist_limits)
 
 
