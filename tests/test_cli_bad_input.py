@@ -116,6 +116,9 @@ def rows() -> list[Row]:
         ),
         Row((*VALTER, "kin", "fk", "0", "45", "-180", "0", "45", "0"), 1, "closed"),
         Row((*VALTER, "kin", "fk", "0", "45", "-180", "0", "45", "0"), 1, "full"),
+        # valter view: an output in no folder; a recording whose cycles lack a field
+        Row((*VALTER, "view", f"{t}/run.mcap", "--out", f"{t}/nodir/view.mcap"), 2),
+        Row((*VALTER, "view", f"{t}/run.mcap", "--out", f"{t}/view.mcap"), 1),
         # valter paths
         Row((*VALTER, "paths", "circles", "--radius", "nan"), 2),
         Row((*VALTER, "paths", "circles", "--radius", "-1"), 2),
@@ -315,8 +318,9 @@ def test_bad_input_gives_one_line_and_the_documented_exit_code(
     assert all(len(line) <= 400 for line in messages), max(messages, key=len)[:600]
     assert (scratch / "precious.txt").read_text() == "not the emulator's\n"
     assert os.readlink(scratch / "to-passwd") == "/etc/passwd"
-    # refused before any work: no demo output, no key store, no junit file
-    assert not {"demo-out", "keys", "l", "nodir"} & {p.name for p in scratch.iterdir()}
+    # refused before any work (no demo output, key store, pty link) or cleaned up (view)
+    made = {"demo-out", "keys", "l", "nodir", "view.mcap"}
+    assert not made & {p.name for p in scratch.iterdir()}
 
 
 def test_decode_reads_an_endless_device_in_bounded_memory():

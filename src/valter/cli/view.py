@@ -25,6 +25,7 @@ import json
 import sys
 from pathlib import Path
 
+from valter.argv import check_output_file
 from valter.entry import stop_on_signals
 
 
@@ -92,6 +93,8 @@ def run(args: argparse.Namespace) -> int:
             raise ValueError("RUN.mcap needs --out FILE")
         if args.out is not None and args.out.exists():
             raise ValueError(f"--out {args.out} exists; allowed: a new file")
+        if args.out is not None:
+            check_output_file(args.out, "--out")  # its folder exists and may be written
         if args.live and not _loopback(args.host) and not args.insecure:
             raise ValueError(
                 f"--host {args.host} is beyond loopback and the server has no "
@@ -119,8 +122,12 @@ def _convert(args: argparse.Namespace, workpiece: dict | None) -> int:
         return 1
     try:
         counts = convert(args.recording, args.out, workpiece=workpiece)
-    except (OSError, ValueError) as exc:
-        print(f"valter view: {args.recording}: {exc}", file=sys.stderr)
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        reason = str(exc)
+        if isinstance(exc, (KeyError, TypeError)):  # a field missing or of the wrong type
+            reason = f"not a valter-gateway recording (a message lacks or mistypes {exc})"
+        args.out.unlink(missing_ok=True)  # ours: --out did not exist (checked above)
+        print(f"valter view: {args.recording}: {reason}", file=sys.stderr)
         return 1
     print(json.dumps({"out": str(args.out), "messages": counts}))
     return 0
