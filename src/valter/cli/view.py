@@ -50,7 +50,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--insecure", action="store_true",
         help="allow --host beyond loopback (anyone who reaches the port sees the cell), and "
-        "a --listen beyond loopback without --zenoh-config",
+        "a Zenoh session open to the network without authentication (docs/security.md)",
     )  # fmt: skip
     p.add_argument("--port", type=int, default=8765, help="WebSocket port (8765; 0: any)")
     p.add_argument("--workpiece", help='work piece JSON, e.g. {"type": "cylinder", ...}')
@@ -80,7 +80,7 @@ def _loopback(host: str) -> bool:
 def _workpiece(text: str | None) -> dict | None:
     if text is None:
         return None
-    from valter.argv import workpiece_dict
+    from valter.cli.workpiece_option import workpiece_dict
 
     return workpiece_dict(text)
 
