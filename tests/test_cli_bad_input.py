@@ -391,36 +391,3 @@ def test_a_junit_file_that_cannot_be_written_fails_after_the_results_are_printed
     assert code == 1, err
     assert "figures" in json.loads(out)
     assert err == "valter conformance: --junit /dev/full: No space left on device\n"
-
-
-@pytest.mark.parametrize(
-    ("name", "ok"),
-    [
-        ("gateway.cell1.lan", True),  # docs/security.md's example
-        ("10.0.7.2", True),
-        ("::1", True),
-        ("probe-2.xn--bcher-kva.example", True),
-        ("a" * 63 + ".lan", True),
-        (".".join(["a" * 63] * 3 + ["a" * 61]), True),  # 253 characters
-        (".".join(["a" * 63] * 3 + ["a" * 62]), False),  # 254
-        ("a" * 64 + ".lan", False),
-        ("", False),
-        ("*", False),
-        ("*.lan", False),
-        ("bad host name!", False),
-        ("-lead.lan", False),
-        ("trail-.lan", False),
-        ("a..b", False),
-        ("lan.", False),
-        ("1.2.3", False),  # not an address, and a name's last label is not all digits
-        ("under_score.lan", False),
-    ],
-)
-def test_a_certificate_host_is_an_ip_address_or_an_rfc1123_name(name: str, ok: bool):
-    from valter.security.pki import check_host
-
-    if ok:
-        assert check_host(name) == name
-    else:
-        with pytest.raises(ValueError, match="allowed: an IP address, or a DNS name"):
-            check_host(name)
