@@ -14,6 +14,7 @@ import json
 import os
 import random
 import resource
+import shutil
 import subprocess
 import sys
 from dataclasses import dataclass
@@ -306,10 +307,17 @@ def _param(row: Row):
 def test_bad_input_gives_one_line_and_the_documented_exit_code(
     row: Row, scratch: Path, capsys, monkeypatch
 ):
+    before = set(scratch.iterdir())
     if row.in_process:
         done = run_in_process(row, scratch, capsys, monkeypatch)
     else:
         done = run_row(row, scratch)
+    left = set(scratch.iterdir()) - before
+    for path in left:  # removed, so that only this row fails for it
+        if path.is_dir() and not path.is_symlink():
+            shutil.rmtree(path)
+        else:
+            path.unlink()
     assert "Traceback" not in done.stderr, done.stderr[-3000:]
     assert done.returncode == row.code, (done.returncode, done.stderr[-2000:])
     said = done.stderr.splitlines() + (done.stdout or "").splitlines()
@@ -319,8 +327,7 @@ def test_bad_input_gives_one_line_and_the_documented_exit_code(
     assert (scratch / "precious.txt").read_text() == "not the emulator's\n"
     assert os.readlink(scratch / "to-passwd") == "/etc/passwd"
     # refused before any work (no demo output, key store, pty link) or cleaned up (view)
-    made = {"demo-out", "keys", "l", "nodir", "view.mcap"}
-    assert not made & {p.name for p in scratch.iterdir()}
+    assert not left, sorted(p.name for p in left)
 
 
 def test_decode_reads_an_endless_device_in_bounded_memory():
