@@ -28,12 +28,14 @@ from __future__ import annotations
 
 import datetime
 import json
+import re
 import secrets
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from valter.argv import read_text_file
 from valter.bus.keys import check_chunk, sensor_key
 from valter.router import ROS2_SENSOR, user_names
 from valter.security.acl import render
@@ -41,13 +43,16 @@ from valter.security.files import make_private_dir, write_private
 from valter.security.keystore import (
     KEY_BYTES,
     MANIFEST,
+    MAX_SAMPLE_KEYS_BYTES,
     SAMPLE_KEYS,
     KeystoreError,
     _sample_keys_json,
+    check_hosts,
     parse_sensor,
 )
 
 SCHEMA = "valter.router-keys/1"
+_ROUTER_ENDPOINT = re.compile(r"tls/(?P<host>\[[0-9A-Fa-f:.]+\]|[^:/\[\]]+):(?P<port>[0-9]{1,5})")
 LOOPBACK = ("localhost", "127.0.0.1")  # in every certificate already
 ROUTER = "router"
 
@@ -106,8 +111,8 @@ class RouterDeployment:
     def load(cls, root: str | Path) -> RouterDeployment:
         root = Path(root)
         try:
-            data = json.loads((root / MANIFEST).read_text())
-        except (OSError, ValueError, RecursionError) as exc:  # json nests by recursion
+            data = json.loads(read_text_file(root / MANIFEST, MAX_SAMPLE_KEYS_BYTES))
+        except (ValueError, RecursionError) as exc:  # unreadable, too large; json recurses
             raise KeystoreError(f"{root / MANIFEST}: no router key store ({exc})") from None
         if not isinstance(data, dict) or data.get("schema") != SCHEMA:
             raise KeystoreError(
@@ -133,13 +138,17 @@ def init_router_keystore(
 ) -> RouterDeployment:
     """Generate the credentials of ``arms`` (each with every sensor ``KIND/ID`` of
     ``sensors``) and their router into ``root``; :class:`KeystoreError` says why not."""
-    from valter.security.pki import issue, make_ca
+    from valter.security.pki import check_host, issue, make_ca
 
     root = Path(root).absolute()
     if not (isinstance(days, int) and 1 <= days <= 3650):
         raise KeystoreError(f"certificate validity {days!r} days; allowed: 1..3650")
-    if not router.startswith("tls/"):
-        raise KeystoreError(f"router endpoint {router!r}; allowed: tls/HOST:PORT")
+    endpoint = _ROUTER_ENDPOINT.fullmatch(router)
+    if not endpoint or not 1 <= int(endpoint["port"]) <= 65535:
+        raise KeystoreError(
+            f"router endpoint {router!r}; allowed: tls/HOST:PORT, PORT 1..65535 "
+            "(an IPv6 HOST in brackets)"
+        )
     try:
         robots = [check_chunk("robot", a) for a in arms]
     except ValueError as exc:
@@ -147,8 +156,13 @@ def init_router_keystore(
     if not robots or len(set(robots)) != len(robots):
         raise KeystoreError(f"arms {list(arms)}; allowed: one or more distinct robot names")
     # the clients check the router's certificate against the host they connect to
-    router_host = router[len("tls/") :].rsplit(":", 1)[0].strip("[]")
-    hosts = list(hosts) + ([router_host] if router_host not in (*hosts, *LOOPBACK) else [])
+    router_host = endpoint["host"].strip("[]")
+    hosts = check_hosts(hosts)
+    try:
+        check_host(router_host)
+    except ValueError as exc:
+        raise KeystoreError(f"router endpoint {router!r}: {exc}") from None
+    hosts += [router_host] if router_host not in (*hosts, *LOOPBACK) else []
     parsed = [parse_sensor(s) for s in sensors]
     if not parsed:
         raise KeystoreError("no sensor; allowed: at least one KIND/ID")
