@@ -39,6 +39,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from collections.abc import Iterable, Iterator
 from pathlib import Path
 
 from bench.gateway_rig import (
@@ -92,6 +93,17 @@ def _kind(item) -> str:
     return getattr(kind, "name", None) or type(item).__name__
 
 
+def unwrapped(cycles: Iterable[int]) -> Iterator[int]:
+    """16-bit wire cycle numbers, in order, as a count that does not wrap (a step back of
+    more than half the range is a wrap): a ten-minute run at 4 ms has 150,000 cycles, and
+    pairing the timing log with the controller's cycles by the wire number matched cycles
+    65,536 apart."""
+    count = None
+    for cycle in cycles:
+        count = cycle if count is None else count + ((cycle - count + 0x8000) & 0xFFFF) - 0x8000
+        yield count
+
+
 def attribution(role, timing_log: Path) -> tuple[Summary, str]:
     """The attribution of every cycle of ``role``'s session (valter.response_attribution)
     with the gateway's timing log; returns the summary and the stall monitors' scheduling."""
@@ -99,21 +111,21 @@ def attribution(role, timing_log: Path) -> tuple[Summary, str]:
     from valter.protocol.timing import CONTROLLER_GUARD_S
 
     b, t = role.budget, role.cycle_s
+    log = read_timing_log(timing_log) if timing_log.exists() else []
     by_cycle = {
-        e["cycle"]: HostTimes(
-            e["idle_ns"] / 1e9, e["read_ns"] / 1e9, e["written_ns"] / 1e9, e["idle_after"]
-        )
-        for e in (read_timing_log(timing_log) if timing_log.exists() else [])
+        n: HostTimes(e["idle_ns"] / 1e9, e["read_ns"] / 1e9, e["written_ns"] / 1e9, e["idle_after"])
+        for n, e in zip(unwrapped(e["cycle"] for e in log), log, strict=True)
     }
     windows, host = [], {}
-    for c in role.sessions[0].cycles:
+    cycles = role.sessions[0].cycles
+    for n, c in zip(unwrapped(c.cycle for c in cycles), cycles, strict=True):
         first = c.replies[0] if c.replies else None
         due = c.boundary + b.reply_lead * t - CONTROLLER_GUARD_S
         late = c.req_last - (c.boundary + b.request_wire_s)
         reply = (first[1], first[2]) if first else (None, None)
         windows.append(Window(c.cycle, c.boundary, c.req_last, *reply, due, late))
-        if c.cycle in by_cycle:
-            host[len(windows) - 1] = by_cycle[c.cycle]
+        if n in by_cycle:
+            host[len(windows) - 1] = by_cycle[n]
     stalls = [(s.start_ns / 1e9, s.end_ns / 1e9) for s in role.stalls.stalls()]
     frames = [(r.first, r.last, _kind(r.message)) for r in role.inbox]
     frames += [(r.first, r.last, _kind(r.item)) for r in role.controls]

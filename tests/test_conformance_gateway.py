@@ -56,9 +56,7 @@ def run_against_gateway(tmp_path, baud: int, *extra: str) -> tuple[dict, dict]:
             str(link),
             "--baud",
             str(baud),
-            "--no-correct",
-            "--hold-limit-ms",  # conformance.md section 3: no ALTER_END for want of samples
-            "600000",
+            "--no-correct",  # conformance.md section 3: zeros, no ALTER_END for want of samples
             *realtime(50),
             "--listen",
             f"tcp/127.0.0.1:{free_port()}",
