@@ -195,3 +195,13 @@ def parse_text(
         raise ValueError(f"{source}: not valid {syntax} ({exc})") from None
     except RecursionError:
         raise ValueError(f"{source}: {nests} nested too deeply") from None
+
+
+def check_out_folder(out: Path, marks: tuple[Path, ...]) -> None:
+    """ValueError ``--out OUT ...`` unless ``out`` is a new folder, an empty one, or one
+    holding any of ``marks`` (the files this tool wrote there before: it may replace its
+    own files, never someone else's)."""
+    if out.exists() and not out.is_dir():
+        raise ValueError(f"--out {out} is not a folder")
+    if out.is_dir() and any(out.iterdir()) and not any(m.exists() for m in marks):
+        raise ValueError(f"--out {out} holds files of something else; give a new or empty folder")

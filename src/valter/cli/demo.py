@@ -31,6 +31,7 @@ import math
 import sys
 from pathlib import Path
 
+from valter.argv import check_out_folder
 from valter.children import Stopped, signals_raise
 from valter.cli.demo_processes import DemoError, one_run
 from valter.cli.demo_report import evaluate, inspect, report, table
@@ -139,12 +140,10 @@ def check_args(args: argparse.Namespace) -> str | None:
     if line:
         return line
     out: Path = args.out
-    if out.exists() and not out.is_dir():
-        return f"--out {out} is not a folder"
-    marks = (out / "keys" / "deployment.json", out / "summary.json")  # a previous demo's
-    if out.is_dir() and any(out.iterdir()) and not any(m.exists() for m in marks):
-        # the demo replaces its own files (recordings, plots, summary): never someone else's
-        return f"--out {out} holds files of something else; give a new or empty folder"
+    try:  # a previous demo's marks: it replaces its own files, never someone else's
+        check_out_folder(out, (out / "keys" / "deployment.json", out / "summary.json"))
+    except ValueError as exc:
+        return str(exc)
     return None
 
 

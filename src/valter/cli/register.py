@@ -39,6 +39,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from valter.argv import check_out_folder
 from valter.cli.plan_common import (
     EXIT_OK,
     EXIT_PROBLEM,
@@ -134,11 +135,7 @@ def probing_path(part, args: argparse.Namespace):
 
 
 def check_out(out: Path) -> None:
-    if out.exists() and not out.is_dir():
-        raise ValueError(f"--out {out} is not a folder")
-    marks = (out / "keys" / "deployment.json", out / "registration.json")
-    if out.is_dir() and any(out.iterdir()) and not any(m.exists() for m in marks):
-        raise ValueError(f"--out {out} holds files of something else; give a new or empty folder")
+    check_out_folder(out, (out / "keys" / "deployment.json", out / "registration.json"))
 
 
 def lockstep_run(
