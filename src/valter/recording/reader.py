@@ -18,6 +18,7 @@ from typing import Any
 from mcap.exceptions import McapError
 from mcap.reader import NonSeekingReader
 from mcap.stream_reader import CRCValidationError
+from zstandard import ZstdError
 
 from valter.recording.tail import MAGIC, PROVISIONAL_TAIL
 
@@ -82,7 +83,7 @@ def read_recording(path: str | Path, topics: Iterable[str] | None = None) -> Rec
                     )
                 )
             seen_end = True
-        except (McapError, CRCValidationError, struct.error, EOFError) as exc:
+        except (McapError, CRCValidationError, ZstdError, struct.error, EOFError) as exc:
             out.truncated, out.error = True, f"{type(exc).__name__}: {exc}"
     if seen_end:
         out.truncated, out.error = _ending(path)
