@@ -7,6 +7,7 @@ the shared :class:`valter.protocol.Link` and messages on the serial pty: the rea
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import queue
@@ -156,8 +157,10 @@ class Host:
 
     def _flush(self) -> None:
         data = self.link.data_to_send()
-        if data:
-            os.write(self.fd, data)
+        if data and self.fd >= 0:
+            # EIO: the emulator closed the pty; the next read counts the hang-up
+            with contextlib.suppress(OSError):
+                os.write(self.fd, data)
 
     def reopen(self) -> None:
         self.port.close()
