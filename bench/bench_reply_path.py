@@ -8,8 +8,8 @@ request: three ultrasound samples come and are checked as the loop's sample tick
 them between requests, the loop sleeps (or not), the request is fed to ``_on_data``
 (link, session, the sample's freshness, :meth:`Corrector.step`, ALTER_DATA encoded), and
 the daemon's after-reply work runs (accounting, next-cycle preparation, samples, garbage
-collection). ``late_samples``: the samples come after the sleep, just before the
-request, so the reply path checks them (a sample polled with its request).
+collection). A sample that came during the sleep would not be checked on the reply
+path either: the loop checks samples only between requests (gateway.loop).
 "Reply path" is the daemon's own latency figure (request read to reply written);
 "after-reply work" is the rest. Three ways: back to back (warm caches), and sleeping
 4 ms or 28 ms before each request, as the daemon sleeps in its loop between cycles: a
@@ -43,7 +43,7 @@ class _Line:
         pass
 
 
-def _harness(cycle_us: int, late_samples: bool = False):
+def _harness(cycle_us: int):
     """The gateway, ``one(cycle, gap_s)`` (a cycle: samples, a sleep of ``gap_s``, the
     request and its reply, the after-reply work) and the after-reply durations (ns)."""
     from gateway.config import build_config
@@ -100,13 +100,10 @@ def _harness(cycle_us: int, late_samples: bool = False):
     after: list[int] = []
 
     def one(cycle: int, gap_s: float = 0.0) -> None:
-        if not late_samples:
-            gw.intake.take(sample() for _ in range(3))
-            gw.intake.drain()  # what the loop's sample tick does (gateway.loop)
+        gw.intake.take(sample() for _ in range(3))
+        gw.intake.drain()  # what the loop's sample tick does (gateway.loop)
         if gap_s:
             time.sleep(gap_s)
-        if late_samples:
-            gw.intake.take(sample() for _ in range(3))
         first = (2 * cycle) % 6
         joints = tuple(q[(first + i) % 6] for i in range(2))
         ctl.send(CycleRequest(cycle & 0xFFFF, first_joint=first, joints=joints).encode(), 0.0)

@@ -4,8 +4,8 @@ The in-process harness of :mod:`bench.bench_reply_path` (PUMA 560 correction wit
 null-space roll and the cylinder estimator, WORLD cumulative mode, wall-clock sample
 choice) with ``time.perf_counter_ns`` around each phase of one request's answer, nested as
 they run: the link and session decode (``HostSession.feed`` up to the request event), the
-sample check (``SampleIntake.newest_valid``), ``ReplyPath.on_request`` and inside it
-``Corrector.step`` and its clamp (``clamp_to_caps``), and the reply's encoding and
+sample choice (``SampleIntake.latest_valid``: its freshness only), ``ReplyPath.on_request``
+and inside it ``Corrector.step`` and its clamp (``clamp_to_caps``), and the reply's encoding and
 queueing (``HostSession.reply``). "Other" is the whole ``_on_data`` less the phases (the
 dispatch, the write, the record, the timer). The after-reply work
 (``ReplyPath.prepare_step``, in two halves: the redundancy term, then the estimator's
@@ -37,7 +37,7 @@ TITLE = "Gateway reply path, phase by phase (in-process)"
 #: (label, owner path from the gateway, attribute), outermost first
 PHASES = (
     ("link + session decode", "session", "feed"),
-    ("sample check", "intake", "newest_valid"),
+    ("sample choice", "intake", "latest_valid"),
     ("ReplyPath.on_request", "path", "on_request"),
     ("  Corrector.step", "path.corrector", "step"),
     ("    clamp_to_caps", "module:gateway.correction", "clamp_to_caps"),
@@ -103,13 +103,10 @@ def _instrument(gw, clock: Callable[[], int]) -> tuple[dict[str, list[int]], Cal
 CLOCKS = {"wall": time.perf_counter_ns, "cpu": time.thread_time_ns}
 
 
-def measure(
-    gap_s: float, n: int, clock: str = "wall", late_samples: bool = False
-) -> dict[str, np.ndarray]:
+def measure(gap_s: float, n: int, clock: str = "wall") -> dict[str, np.ndarray]:
     """Per phase, its durations (us of ``clock``, a key of :data:`CLOCKS`) over ``n``
-    requests, sleeping ``gap_s`` before each (``late_samples``: see
-    :func:`bench.bench_reply_path._harness`)."""
-    gw, one, _after = _harness(28_000, late_samples)
+    requests, sleeping ``gap_s`` before each."""
+    gw, one, _after = _harness(28_000)
     for c in range(1, 200):
         one(c)
     times, restore = _instrument(gw, CLOCKS[clock])
@@ -119,17 +116,17 @@ def measure(
     finally:
         restore()
     out = {k: np.array(v[-n:], dtype=float) / 1e3 for k, v in times.items()}
-    phases = ("link + session decode", "sample check", "ReplyPath.on_request")
+    phases = ("link + session decode", "sample choice", "ReplyPath.on_request")
     out["other"] = out["whole _on_data"] - sum(out[k] for k in phases) - out["reply encode + queue"]
     return out
 
 
-def run(quick: bool, n: int | None = None, clock: str = "wall", late: bool = False) -> str:
+def run(quick: bool, n: int | None = None, clock: str = "wall") -> str:
     n = n or (100 if quick else 600)
     gc_was = gc.isenabled()
     gc.disable()  # as the daemon runs
     try:
-        warm, cold = measure(0.0, n, clock, late), measure(0.028, n, clock, late)
+        warm, cold = measure(0.0, n, clock), measure(0.028, n, clock)
     finally:
         if gc_was:
             gc.enable()
@@ -144,9 +141,8 @@ def run(quick: bool, n: int | None = None, clock: str = "wall", late: bool = Fal
             f"| {name} | {np.percentile(w, 50):.1f} | {np.percentile(w, 99):.1f} | "
             f"{np.percentile(c, 50):.1f} | {np.percentile(c, 99):.1f} |"
         )
-    samples = "polled with the request" if late else "checked before the sleep"
     return "\n".join(lines) + (
-        f"\n\n{n} requests each way, {clock} clock, three samples before each, {samples}. "
+        f"\n\n{n} requests each way, {clock} clock, three samples checked before each sleep. "
         "Nested phases are part of the one above them; the timers themselves add about "
         "0.2 us each (wall) or 1 us (cpu). "
         "prepare_step runs after the reply is written (the slack, two items), not in the "
@@ -164,15 +160,9 @@ def main(argv: list[str] | None = None) -> int:
         default="wall",
         help="time the phases by the wall clock (default) or the thread's CPU time",
     )
-    parser.add_argument(
-        "--late-samples",
-        action="store_true",
-        help="samples come just before each request, so its reply path checks them "
-        "(default: they came earlier in the cycle and the loop's sample tick checked them)",
-    )
     args = parser.parse_args(argv)
     if not args.cprofile:
-        print(run(quick=False, n=args.n, clock=args.clock, late=args.late_samples))
+        print(run(quick=False, n=args.n, clock=args.clock))
         return 0
     gw, one, _after = _harness(28_000)
     for c in range(1, 200):

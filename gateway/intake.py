@@ -8,12 +8,11 @@ attachment, before any parsing; refusals counted by the verifier's reason, e.g.
 ``unsigned`` or ``bad_signature``), then :class:`gateway.safety.SampleGate` (schema,
 range, time stamp).
 
-Samples are queued as they are polled from Zenoh. Between requests the loop checks and
-records them as they come (:meth:`SampleIntake.drain`, in the slack after each poll), so
-in wall-clock mode the reply path checks only those polled with the request (newest first
-until one is valid, at most :data:`REPLY_PATH_CHECKS`; the rest after the reply) and
-otherwise only tests the freshness of the latest valid one: every sample is checked,
-counted and recorded once, without making a reply wait for a backlog. Samples on keys
+Samples are queued as they are polled from Zenoh. The loop polls, checks and records them
+between requests (:meth:`SampleIntake.drain`, in the slack), never on the reply path: in
+wall-clock mode a request only tests the freshness of the latest valid sample
+(:meth:`SampleIntake.latest_valid`), so every sample is checked, counted and recorded
+once, and no sample, however many arrive, makes a reply wait. Samples on keys
 the gateway does not accept never reach this queue (the subscription names the configured
 sources); :meth:`SampleIntake.count_foreign` counts what a watching subscription saw of
 them, per source, in the slack.
@@ -37,8 +36,6 @@ from gateway.telemetry import SensorMessage
 from gateway.throttle import TokenBucket
 from valter.protocol import CycleRequest
 
-#: samples the reply path validates at most, newest first
-REPLY_PATH_CHECKS = 4
 #: rejected samples recorded at most per second on average, and at once
 REJECTED_RECORD_RATE = 20.0
 REJECTED_RECORD_BURST = 100.0
@@ -72,13 +69,12 @@ class SampleIntake:
         self.verifier = verifier
         self.record = record
         self.inbox: deque[SensorMessage] = deque()
-        self._checked: deque[tuple[SensorMessage, str]] = deque()
         self._rejected_records = TokenBucket(REJECTED_RECORD_RATE, REJECTED_RECORD_BURST)
         #: rejected samples not recorded (the bounded sample left them out)
         self.unrecorded = 0
 
     def __len__(self) -> int:
-        return len(self.inbox) + len(self._checked)
+        return len(self.inbox)
 
     def take(self, messages: Iterable[SensorMessage]) -> None:
         self.inbox.extend(messages)
@@ -105,32 +101,20 @@ class SampleIntake:
                 return None
         return gate.offer(message)
 
-    def newest_valid(self, now_ns: int, max_age_ns: int) -> Measurement | None:
-        """Wall clock: check queued samples newest first until one is valid (at most
-        :data:`REPLY_PATH_CHECKS`); the gate's latest valid sample if fresh at ``now_ns``
-        (monotonic)."""
-        inbox, checked, gate = self.inbox, self._checked, self.gate
-        for _ in range(REPLY_PATH_CHECKS):
-            if not inbox:
-                break
-            message = inbox.pop()
-            m = self.check(message)
-            checked.append((message, gate.verdict(m)))
-            if m is not None:
-                break
+    def latest_valid(self, now_ns: int, max_age_ns: int) -> Measurement | None:
+        """Wall clock: the latest sample that passed the check, if still fresh at ``now_ns``
+        (monotonic); nothing queued is checked here."""
+        gate = self.gate
         return gate.fresh(gate.latest, now_ns=now_ns, max_age_ns=max_age_ns)
 
     def drain(self, budget_ns: int | None = None) -> bool:
-        """Check and record the queued samples, oldest first (those the reply path checked
-        first), for at most ``budget_ns`` (None: all). True if samples remain."""
+        """Check and record the queued samples, oldest first, for at most ``budget_ns``
+        (None: all). True if samples remain."""
         end = None if budget_ns is None else time.monotonic_ns() + budget_ns
-        checked, inbox, gate, record = self._checked, self.inbox, self.gate, self.record
-        while checked or inbox:
-            if checked:
-                message, verdict = checked.popleft()
-            else:
-                message = inbox.popleft()
-                verdict = gate.verdict(self.check(message))
+        inbox, gate, record = self.inbox, self.gate, self.record
+        while inbox:
+            message = inbox.popleft()
+            verdict = gate.verdict(self.check(message))
             if record is not None:
                 if verdict == "accepted" or self._rejected_records.allow():
                     record(message, verdict)
@@ -138,7 +122,7 @@ class SampleIntake:
                     self.unrecorded += 1
             if end is not None and time.monotonic_ns() > end:
                 break
-        return bool(checked or inbox)
+        return bool(inbox)
 
     def count_foreign(self, seen: Iterable[tuple[str, int]]) -> None:
         """Count samples seen on sensor keys the gateway does not accept (key, size)."""

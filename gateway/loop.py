@@ -1,16 +1,19 @@
 """The gateway's loop: I/O only (the port, timers, signals, the sample inbox).
 
 Per CYCLE_REQUEST, nothing else before the write: the request's last byte is read
-(``read_ns``) -> the session decodes it -> the sample is chosen (wall: the freshest valid
-one, never waiting; lockstep: the one tagged with the request's cycle, waiting at most
-``lockstep_wait_ms``) -> :meth:`gateway.reply.ReplyPath.on_request` -> the reply is
-written (``written_ns``) -> its :class:`gateway.records.CycleRecord` is handed on. Once
-every request of the read is answered (and, under SCHED_FIFO, after a 0.2 ms pause that
-leaves the CPU to the kernel's work carrying the replies: gateway.timing_log),
+(``read_ns``) -> the session decodes it -> the sample is chosen (wall: the latest one
+checked before the request, never waiting; lockstep: the one tagged with the request's
+cycle, waiting at most ``lockstep_wait_ms``) -> :meth:`gateway.reply.ReplyPath.on_request`
+-> the reply is written (``written_ns``) -> its :class:`gateway.records.CycleRecord` is
+handed on. Once every request of the read is answered (and, under SCHED_FIFO, after a
+0.2 ms pause that leaves the CPU to the kernel's work carrying the replies: gateway.timing_log),
 :class:`gateway.slack.Slack` runs the rest one item per loop turn, each isolated: the
 next cycle's preparation, the bookkeeping (:class:`gateway.bookkeeping.Bookkeeping`), the
-remaining samples, a garbage collection, the status queries and the recording's chunk
-check.
+samples (polled and checked), a garbage collection, the status queries and the recording's
+chunk check.
+
+Samples are polled and checked only between requests, and when is
+:class:`gateway.sample_feed.SampleFeed`'s rule.
 
 A lost port closes the transport and reopens the same path with exponential backoff
 (gateway.port), then restarts the link; a link restart or ALTER_END from the controller drops the
@@ -40,6 +43,7 @@ from gateway.recorder import GatewayRecorder
 from gateway.records import CycleRecord
 from gateway.reply import ReplyPath
 from gateway.safety import SampleGate
+from gateway.sample_feed import SampleFeed
 from gateway.slack import SLICE_BUDGET_NS, GarbageCollection, Slack
 from gateway.timing_log import LoopTimes
 from gateway.transport import SerialTransport
@@ -91,8 +95,15 @@ class Gateway(Dispatch):
         self._alter_ended: asyncio.Event | None = None
         self._timer: asyncio.TimerHandle | None = None
         self._timer_due = 0.0  # when it fires (time.monotonic)
+        self.next_request = NextRequest(wall_clock=config.clock != "lockstep")
+        self.samples = SampleFeed(
+            self.intake, lambda: self.books.telemetry.poll() if self.books.telemetry else (),
+            self.slack, self.next_request,
+            lambda s, name, f: self._loop.call_later(s, self.times.timed, name, f),
+            lambda: self.session.alter is not None,
+        )  # fmt: skip
         self.wait = LockstepWait(
-            self.intake, self._poll, lambda s, f: self._loop.call_later(s, f),
+            self.intake, self.samples.poll, lambda s, f: self._loop.call_later(s, f),
             self._answer_now, config.lockstep_wait_ms / 1000.0, SAMPLE_WAIT_POLL_S,
         )  # fmt: skip
         self._records: deque[CycleRecord] = deque()
@@ -103,7 +114,6 @@ class Gateway(Dispatch):
         self._trim = PeriodicTrim()
         # status queries (once Zenoh is up), the chunk check, giving free memory back
         self._periodic: tuple = ()
-        self.next_request = NextRequest(wall_clock=config.clock != "lockstep")
 
     # --- life cycle ------------------------------------------------------------------
     async def run(self) -> int:
@@ -220,12 +230,12 @@ class Gateway(Dispatch):
         self.books.stats.controller.on_request(request)
         if self.session.alter is None:
             return  # the controller ended ALTER later in the same read
-        self._poll()
         if self.config.clock == "lockstep":
+            self.samples.poll()
             self.intake.drain()
             self.wait.offer(request, read_ns)  # answered now unless it has to wait
             return
-        m = self.intake.newest_valid(read_ns, self._max_age_ns)
+        m = self.intake.latest_valid(read_ns, self._max_age_ns)
         self._answer(request, read_ns, m, ())
 
     def _answer(
@@ -251,8 +261,9 @@ class Gateway(Dispatch):
         self.next_request.replied(read_ns, record.start.cycle_us)
         self._records.append(record)
         self.slack.add(
-            self.path.prepare_step, self._account, self._drain, self._gc.collect, *self._periodic
-        )
+            self.path.prepare_step, self._account, self.samples.drain, self.samples.arm_cutoff,
+            self._gc.collect, *self._periodic,
+        )  # fmt: skip
         self.times.replied(request.cycle, read_ns, record.written_ns)
 
     def _answer_now(
@@ -273,24 +284,17 @@ class Gateway(Dispatch):
                 self._flush()  # the ALTER_END goes out now, not with the next reply
         return bool(self._records)
 
-    def _drain(self) -> bool:  # a name of its own in the slack's figures
-        return self.intake.drain(SLICE_BUDGET_NS)
-
-    # --- timers ----------------------------------------------------------------------
-    def _poll(self) -> None:
-        if self.books.telemetry is not None:
-            self.intake.take(self.books.telemetry.poll())
-
+    # --- samples, timers -------------------------------------------------------------
     def _sample_tick(self) -> None:
-        """Every :data:`SAMPLE_POLL_S`: poll samples and check them (while ALTER runs, in
-        the slack and not just before a request: gateway.next_request); queue the bus's work
-        and the chunk check in the slack, unless replies flow (they then follow each reply)."""
-        self._poll()
+        """Every :data:`SAMPLE_POLL_S`: poll samples and check them (while ALTER runs, as
+        gateway.sample_feed says); queue the bus's work and the chunk check in the slack,
+        unless replies flow (they then follow each reply)."""
         if self.wait.pending or self.session.alter is None:
+            self.samples.poll()
             self.intake.drain()
             self.wait.check()
-        elif len(self.intake) and not self.next_request.due_soon(time.monotonic_ns()):
-            self.slack.add(self._drain)
+        else:
+            self.samples.tick(time.monotonic_ns())
         if time.monotonic_ns() - self.times.last_reply_ns > REPLYING_NS:
             self.slack.add(*self._periodic)  # else after each reply
         if not self._stop.is_set():

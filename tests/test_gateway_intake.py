@@ -89,16 +89,18 @@ def test_a_sample_from_the_future_is_refused_and_never_becomes_the_latest():
     assert intake.check(_message(_sample(3, mono_ns=slightly))) is not None
 
 
-def test_the_wall_clock_choice_checks_the_newest_first_and_records_the_rest():
+def test_the_wall_clock_choice_checks_nothing_and_the_drain_checks_and_records_all():
     recorded: list[tuple[int, str]] = []
     intake = _intake()
     intake.record = lambda message, verdict: recorded.append((len(message.data), verdict))
     intake.take([_message(_sample(i)) for i in range(1, 11)] + [_message(b"junk")])
-    m = intake.newest_valid(time.monotonic_ns(), max_age_ns=10**9)
-    assert m is not None and m.seq == 10  # junk checked first, then the newest valid one
-    assert intake.gate.accepted == 1
+    assert intake.latest_valid(time.monotonic_ns(), max_age_ns=10**9) is None  # none checked yet
+    assert intake.gate.accepted == 0
     intake.drain()
     assert intake.gate.accepted == 10 and len(recorded) == 11 and len(intake) == 0
+    m = intake.latest_valid(time.monotonic_ns(), max_age_ns=10**9)
+    assert m is not None and m.seq == 10
+    assert intake.latest_valid(time.monotonic_ns() + 2 * 10**9, max_age_ns=10**9) is None  # stale
 
 
 def test_a_keystore_that_cannot_be_used_is_a_usage_error(tmp_path):

@@ -1,8 +1,7 @@
 """What the loop does between requests so that a request's reply does not (gateway/loop.py):
 while ALTER runs, the sample tick checks the samples it polls (gateway/intake.py), so a
-request whose samples came earlier in the cycle only tests the freshness of the latest
-valid one (no sample checked twice, none on the reply path that a tick could have
-checked); and the link's timer is armed for the earliest time the link has work, kept
+request only tests the freshness of the latest valid one (no sample checked twice, none
+on the reply path); and the link's timer is armed for the earliest time the link has work, kept
 when that time moves later (as each reply moves the REP timer), re-armed when earlier."""
 
 from __future__ import annotations
@@ -50,7 +49,7 @@ def test_samples_polled_between_requests_are_checked_before_the_next_request() -
             raise AssertionError(f"sample {message} checked again")
 
         gate.offer = checked_on_the_reply_path  # type: ignore[method-assign]
-        chosen = gw.intake.newest_valid(time.monotonic_ns(), gw._max_age_ns)
+        chosen = gw.intake.latest_valid(time.monotonic_ns(), gw._max_age_ns)
         assert chosen is not None and chosen.seq == 3
     finally:
         gw._loop.close()

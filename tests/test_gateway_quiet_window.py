@@ -1,7 +1,10 @@
-"""The gateway's sample tick leaves the sample checks alone just before a request is due
-(gateway.next_request): a check started then would still run when the
-request's last byte came, and the request would wait for it. Driven in-process through the
-reply-path bench's harness (a real Gateway, an in-memory line, a wall-clock session)."""
+"""The gateway's samples in wall-clock mode (gateway.loop, gateway.next_request): polled and
+checked between requests, never on the reply path. The sample tick leaves them alone in the
+next request's quiet window (a check started then would still run when the request's last
+byte came, and the request would wait for it); the window's start is the cut-off, where they
+are polled and checked once more, and a request is answered with the latest sample checked
+by then. Driven in-process through the reply-path bench's harness (a real Gateway, an
+in-memory line, a wall-clock session)."""
 
 from __future__ import annotations
 
@@ -16,9 +19,34 @@ from gateway.telemetry import SensorMessage
 KEY = "valter/puma/sensor/ultrasound/ultrasound0"
 
 
-def _queued_after_tick(gw, due_in_ns: int) -> list[str | None]:
-    gw.next_request.due_ns = time.monotonic_ns() + due_in_ns
-    gw._sample_tick()
+class Bus:
+    """The telemetry the loop polls: samples published since the last poll."""
+
+    def __init__(self) -> None:
+        self.waiting: list[SensorMessage] = []
+        self.seq = 1000
+
+    def arrive(self, n: int = 3) -> None:
+        for _ in range(n):
+            self.seq += 1
+            data = steady_sample(self.seq)
+            now_ns, wall_ns = time.monotonic_ns(), time.time_ns()
+            self.waiting.append(
+                SensorMessage(KEY, data, now_ns, wall_ns, None, None, None, len(data))
+            )
+
+    def poll(self) -> list[SensorMessage]:
+        out, self.waiting = self.waiting, []
+        return out
+
+    def serve(self) -> None:
+        pass
+
+    def publish(self, state) -> None:
+        pass
+
+
+def _settle(gw) -> list[str | None]:
     names = []
     while gw.slack.pending:
         names.append(gw.slack.next_name())
@@ -26,26 +54,74 @@ def _queued_after_tick(gw, due_in_ns: int) -> list[str | None]:
     return names
 
 
-def test_the_sample_tick_checks_samples_except_just_before_a_request() -> None:
-    gw, one, _ = _harness(28_000, late_samples=True)
+def _gateway():
+    gw, one, _ = _harness(28_000)
     gw._stop = asyncio.Event()
     for cycle in range(1, 30):
         one(cycle)
     assert gw.next_request.due_ns > 0  # each reply sets when the next request is due
-    seq = 1000
+    gw.books.telemetry = bus = Bus()
+    return gw, bus, one
 
-    def samples() -> None:
-        nonlocal seq
-        for _ in range(3):
-            seq += 1
-            data = steady_sample(seq)
-            now_ns, wall_ns = time.monotonic_ns(), time.time_ns()
-            gw.intake.take([SensorMessage(KEY, data, now_ns, wall_ns, None, None, None, len(data))])
 
-    samples()
-    assert "_drain" in _queued_after_tick(gw, 10 * QUIET_BEFORE_REQUEST_NS)
-    assert len(gw.intake) == 0
-    samples()
-    assert "_drain" not in _queued_after_tick(gw, QUIET_BEFORE_REQUEST_NS // 2)
-    assert len(gw.intake) == 3  # left for the reply path and the slack after the reply
-    gw._loop.close()
+def test_the_sample_tick_checks_samples_except_just_before_a_request() -> None:
+    gw, bus, _one = _gateway()
+    try:
+        bus.arrive()
+        gw.next_request.due_ns = time.monotonic_ns() + 10 * QUIET_BEFORE_REQUEST_NS
+        gw._sample_tick()
+        assert "drain" in _settle(gw)
+        assert gw.intake.gate.latest.seq == bus.seq and not bus.waiting
+        bus.arrive()
+        gw.next_request.due_ns = time.monotonic_ns() + QUIET_BEFORE_REQUEST_NS // 2
+        gw._sample_tick()
+        assert "drain" not in _settle(gw)
+        assert len(bus.waiting) == 3  # not even polled: they wait for the slack after the reply
+    finally:
+        gw._loop.close()
+
+
+def test_a_request_is_answered_with_the_latest_sample_checked_before_it() -> None:
+    gw, bus, one = _gateway()
+    try:
+        bus.arrive()  # not polled before the request: for the next one
+        chosen = []
+        answer = gw._answer
+
+        def spy(request, read_ns, m, extra):
+            chosen.append((m.seq, len(bus.waiting)))
+            answer(request, read_ns, m, extra)
+
+        gw._answer = spy
+        accepted = gw.intake.gate.accepted
+        one(30)  # three samples checked, the request, its reply, the slack after it
+        assert chosen == [(90, 3)]  # the harness's last, checked before; the bus not polled
+        assert gw.intake.gate.accepted == accepted + 6 and not bus.waiting  # the slack's
+    finally:
+        gw._loop.close()
+
+
+def test_the_cutoff_is_armed_at_the_quiet_window_start_after_each_reply() -> None:
+    gw, _bus, one = _gateway()
+    try:
+        gw.slack.run_one = _recording(gw.slack.run_one, names := [])
+        one(30)
+        assert "arm_cutoff" in names
+        due = gw.next_request.due_ns
+        assert gw.next_request.cutoff_ns() == due - QUIET_BEFORE_REQUEST_NS
+        timers = [h for h in gw._loop._scheduled if not h.cancelled()]
+        cutoffs = [h for h in timers if "cutoff" in repr(h._args)]
+        assert len(cutoffs) == 30  # one per reply (the harness runs no loop to fire them)
+        fire_ns = max(h.when() for h in cutoffs) * 1e9
+        assert abs(fire_ns - (due - QUIET_BEFORE_REQUEST_NS)) < 1e6
+    finally:
+        gw._loop.close()
+
+
+def _recording(run_one, names: list):
+    def run() -> None:
+        names.append(run.slack.next_name())
+        run_one()
+
+    run.slack = run_one.__self__
+    return run
