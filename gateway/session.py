@@ -15,32 +15,9 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from enum import StrEnum
 
-from valter.protocol import (
-    AlterData,
-    AlterEnd,
-    AlterStart,
-    CycleRequest,
-    EndReason,
-    Error,
-    ErrorCode,
-    FrameRejected,
-    Link,
-    LinkRestarted,
-    LinkUp,
-    LocationReport,
-    MessageError,
-    MessageReceived,
-    Retransmitting,
-    decode,
-)
+from valter import protocol
 from valter.protocol.alter_session import AlterSession, Verdict
-from valter.protocol.messages import (
-    PROTOCOL_VERSION,
-    STEP_MAX_DEG,
-    STEP_MAX_MM,
-    AlterMode,
-    VersionError,
-)
+from valter.protocol.messages import STEP_MAX_DEG, STEP_MAX_MM
 from valter.protocol.timing import budget, frame_bytes
 
 
@@ -50,7 +27,7 @@ class Started:
     ``unreachable``: limits the controller announced that a non-cumulative offset can never
     reach (LIM-4: a controller that follows the spec announces none)."""
 
-    start: AlterStart
+    start: protocol.AlterStart
     deadline_s: float
     unreachable: tuple[str, ...] = ()
 
@@ -59,28 +36,28 @@ class Started:
 class Request:
     """A CYCLE_REQUEST of the active session."""
 
-    request: CycleRequest
+    request: protocol.CycleRequest
 
 
 @dataclass(frozen=True, slots=True)
 class LocationUpdate:
     """A LOCATION_REPORT: the controller's full location."""
 
-    report: LocationReport
+    report: protocol.LocationReport
 
 
 @dataclass(frozen=True, slots=True)
 class Ended:
     """The controller ended ALTER (``end.reason``)."""
 
-    end: AlterEnd
+    end: protocol.AlterEnd
 
 
 @dataclass(frozen=True, slots=True)
 class ControllerReport:
     """An ERROR message from the controller."""
 
-    error: Error
+    error: protocol.Error
 
 
 class NoticeKind(StrEnum):
@@ -109,7 +86,7 @@ class AlterState:
     last byte), the last request's cycle (16-bit, as on the wire) and the shared session
     machine."""
 
-    start: AlterStart
+    start: protocol.AlterStart
     deadline_s: float
     machine: AlterSession
     request_wire_s: float = 0.0
@@ -122,7 +99,7 @@ class HostSession:
     """Host protocol state over a DDCMP :class:`Link` at ``baud``."""
 
     baud: int
-    link: Link = field(default_factory=Link)
+    link: protocol.Link = field(default_factory=protocol.Link)
     alter: AlterState | None = None
     counters: dict[str, int] = field(default_factory=dict)
 
@@ -147,7 +124,7 @@ class HostSession:
     def data_to_send(self) -> bytes:
         return self.link.data_to_send()
 
-    def refusal(self, request: CycleRequest) -> str | None:
+    def refusal(self, request: protocol.CycleRequest) -> str | None:
         """Why a reply to ``request`` would not be sent, before it is computed (so the
         correction is not stepped for a reply the controller never gets): ``no_session``,
         ``wrong_cycle`` (it names no request of the session), ``duplicate`` (answered
@@ -166,7 +143,7 @@ class HostSession:
             return "stale"
         return None
 
-    def reply(self, data: AlterData, now: float) -> None:
+    def reply(self, data: protocol.AlterData, now: float) -> None:
         """Queue the ALTER_DATA answering a request (sent at once: the window is open).
         A second reply to a request, or one naming no request, is not sent (CYC-9) and is
         counted; nor is a stale one, to a request k once request k + L has come (its
@@ -203,31 +180,33 @@ class HostSession:
     def request_end(self, now: float) -> None:
         """Ask the controller to end ALTER (ALTER_END reason HOST_REQUEST, MSG-10)."""
         if self.alter is not None and self.link.running:
-            self.link.send(AlterEnd(self._cycle_field(), EndReason.HOST_REQUEST).encode(), now)
+            end = protocol.AlterEnd(self._cycle_field(), protocol.EndReason.HOST_REQUEST)
+            self.link.send(end.encode(), now)
             self._count("alter_end_sent")
 
     def fault(self, arg: int, now: float) -> None:
         """Send ERROR HOST_FAULT (the controller stops the arm and ends ALTER, SES-7)."""
         if self.alter is not None and self.link.running:
-            self.link.send(Error(self._cycle_field(), ErrorCode.HOST_FAULT, arg).encode(), now)
+            error = protocol.Error(self._cycle_field(), protocol.ErrorCode.HOST_FAULT, arg)
+            self.link.send(error.encode(), now)
             self._count("host_fault_sent")
 
     def _events(self, link_events: list, now: float) -> list[SessionEvent]:
         out: list[SessionEvent] = []
         for ev in link_events:
-            if isinstance(ev, MessageReceived):
+            if isinstance(ev, protocol.MessageReceived):
                 self._message(ev.payload, now, out)
-            elif isinstance(ev, LinkUp):
+            elif isinstance(ev, protocol.LinkUp):
                 self._count("link_up")
                 out.append(LinkNotice(NoticeKind.UP))
-            elif isinstance(ev, LinkRestarted):
+            elif isinstance(ev, protocol.LinkRestarted):
                 self._count("link_restarted")
                 self.alter = None
                 out.append(LinkNotice(NoticeKind.RESTARTED, f"{ev.lost} messages lost"))
-            elif isinstance(ev, FrameRejected):
+            elif isinstance(ev, protocol.FrameRejected):
                 self._count("frames_rejected")
                 out.append(LinkNotice(NoticeKind.REJECTED, ev.error.kind))
-            elif isinstance(ev, Retransmitting):
+            elif isinstance(ev, protocol.Retransmitting):
                 self._count("retransmissions")
                 out.append(
                     LinkNotice(NoticeKind.RETRANSMITTING, f"{ev.count} after NAK {ev.reason}")
@@ -236,15 +215,15 @@ class HostSession:
 
     def _message(self, payload: bytes, now: float, out: list[SessionEvent]) -> None:
         try:
-            msg = decode(payload)
-        except VersionError as exc:
+            msg = protocol.decode(payload)
+        except protocol.VersionError as exc:
             self._refuse_version(payload, exc, now, out)
             return
-        except MessageError as exc:
+        except protocol.MessageError as exc:
             self._count("bad_messages")
             out.append(LinkNotice(NoticeKind.BAD_MESSAGE, str(exc)))
             return
-        if isinstance(msg, CycleRequest):
+        if isinstance(msg, protocol.CycleRequest):
             alter = self.alter
             if alter is None:
                 self._count("requests_without_alter")
@@ -256,22 +235,22 @@ class HostSession:
             alter.last_cycle = msg.cycle
             alter.requests += 1
             out.append(Request(msg))
-        elif isinstance(msg, AlterStart):
+        elif isinstance(msg, protocol.AlterStart):
             self._start(msg, out)
-        elif isinstance(msg, LocationReport):
+        elif isinstance(msg, protocol.LocationReport):
             out.append(LocationUpdate(msg))
-        elif isinstance(msg, AlterEnd):
+        elif isinstance(msg, protocol.AlterEnd):
             self.alter = None
             self._count("alter_ended")
             out.append(Ended(msg))
-        elif isinstance(msg, Error):
+        elif isinstance(msg, protocol.Error):
             self._count("controller_errors")
             out.append(ControllerReport(msg))
         else:  # MSG-4: a host-only type from the controller; not answered (MSG-3)
             self._count("bad_messages")
             out.append(LinkNotice(NoticeKind.BAD_MESSAGE, f"{msg.TYPE.name} from the controller"))
 
-    def _start(self, msg: AlterStart, out: list[SessionEvent]) -> None:
+    def _start(self, msg: protocol.AlterStart, out: list[SessionEvent]) -> None:
         if self.alter is not None:
             self._count("alter_replaced")  # SES-3: the old session is over
         b = budget(
@@ -284,7 +263,7 @@ class HostSession:
         self.alter = AlterState(msg, b.host_deadline_s, machine, b.request_wire_s)
         self._count("alter_started")
         unreachable: tuple[str, ...] = ()
-        if not msg.mode & AlterMode.CUMULATIVE:
+        if not msg.mode & protocol.AlterMode.CUMULATIVE:
             unreachable = tuple(
                 name
                 for name, limit, edge in (
@@ -298,14 +277,15 @@ class HostSession:
         out.append(Started(msg, b.host_deadline_s, unreachable))
 
     def _refuse_version(
-        self, payload: bytes, exc: VersionError, now: float, out: list[SessionEvent]
+        self, payload: bytes, exc: protocol.VersionError, now: float, out: list[SessionEvent]
     ) -> None:
         """VER-3: answer no request of the session, send ERROR VERSION, report."""
         self.alter = None
         self._count("version_refused")
         first = int.from_bytes(payload[15:17], "little") if len(payload) >= 17 else 0
         if self.link.running:
-            self.link.send(Error(first, ErrorCode.VERSION, PROTOCOL_VERSION).encode(), now)
+            error = protocol.Error(first, protocol.ErrorCode.VERSION, protocol.PROTOCOL_VERSION)
+            self.link.send(error.encode(), now)
         out.append(LinkNotice(NoticeKind.VERSION, str(exc)))
 
 
@@ -318,7 +298,7 @@ def _boundary_passed(machine: AlterSession, request: int) -> bool:
     return (machine.latest or 0) >= request + machine.lead
 
 
-def _at_wire_edge(data: AlterData) -> bool:
+def _at_wire_edge(data: protocol.AlterData) -> bool:
     """A component at the end of the 12-bit ALTER_DATA range: the host had to cap it."""
     return any(abs(v) >= STEP_MAX_MM for v in data.vector[:3]) or any(
         abs(v) >= STEP_MAX_DEG for v in data.vector[3:]

@@ -11,15 +11,7 @@ from tests.test_emulator_process_startup import (
     run_session,
     write_program,
 )
-from valter.protocol import (
-    AlterEnd,
-    AlterStart,
-    CycleRequest,
-    EndReason,
-    Error,
-    ErrorCode,
-    LocationReport,
-)
+from valter import protocol
 
 SPEED = 20  # percent: a longer ALTER than the default speed's
 
@@ -40,9 +32,9 @@ def session_survives(emulator: Emulator) -> tuple[dict, Host, list[int]]:
         assert run_session(emulator, host) == 0
     finally:
         emulator.stop()
-    cycles = [r.cycle for r in host.of(CycleRequest)]
+    cycles = [r.cycle for r in host.of(protocol.CycleRequest)]
     assert cycles == list(range(cycles[0], cycles[0] + len(cycles)))
-    assert host.of(AlterEnd)[-1].reason is EndReason.PROGRAM
+    assert host.of(protocol.AlterEnd)[-1].reason is protocol.EndReason.PROGRAM
     return emulator.named("summary")[0], host, cycles
 
 
@@ -93,11 +85,11 @@ def test_reopened_port_moves_the_link_and_the_link_restarts(tmp_path):
     assert len(emulator.named("link_up")) == 2
     # ALTER was active across the reopen: the cycles waited for the host to come back,
     # its replies returned in time, and the session went on to the end of the program
-    assert len(host.of(AlterStart)) == 1
-    cycles = [r.cycle for r in host.of(CycleRequest)]
+    assert len(host.of(protocol.AlterStart)) == 1
+    cycles = [r.cycle for r in host.of(protocol.CycleRequest)]
     assert min(cycles) < 12 < max(cycles)
     assert 12 not in cycles  # sent while the port was closed: lost
-    assert host.of(AlterEnd)[-1].reason is EndReason.PROGRAM
+    assert host.of(protocol.AlterEnd)[-1].reason is protocol.EndReason.PROGRAM
     assert emulator.named("program_end")[0]["reason"] == "completed"
 
 
@@ -110,10 +102,14 @@ def test_estop_stops_the_arm_with_estop_and_ends_alter_as_abort(tmp_path):
     finally:
         emulator.stop()
     tail = host.messages[-3:]
-    assert isinstance(tail[0], Error) and tail[0].code is ErrorCode.ESTOP and tail[0].cycle == 20
-    assert isinstance(tail[1], AlterEnd) and tail[1].reason is EndReason.ABORT
-    assert isinstance(tail[2], LocationReport)
-    assert max(r.cycle for r in host.of(CycleRequest)) == 19
+    assert (
+        isinstance(tail[0], protocol.Error)
+        and tail[0].code is protocol.ErrorCode.ESTOP
+        and tail[0].cycle == 20
+    )
+    assert isinstance(tail[1], protocol.AlterEnd) and tail[1].reason is protocol.EndReason.ABORT
+    assert isinstance(tail[2], protocol.LocationReport)
+    assert max(r.cycle for r in host.of(protocol.CycleRequest)) == 19
     assert emulator.named("estop") and emulator.named("error")[0]["name"] == "ESTOP"
     assert emulator.named("program_end")[0]["reason"] == "error"
 
@@ -138,8 +134,8 @@ def test_mute_longer_than_the_timeout_stops_alter(tmp_path):
     assert [e["cycle"] for e in emulator.named("mute_end")] == [24]
     summary = emulator.named("summary")[0]
     assert summary["muted_bytes_discarded"] > 0 and summary["link"]["retransmitted"] >= 1
-    assert [r.cycle for r in host.of(CycleRequest)][-1] == 23
-    assert host.of(AlterEnd)[-1].reason is EndReason.ERROR
+    assert [r.cycle for r in host.of(protocol.CycleRequest)][-1] == 23
+    assert host.of(protocol.AlterEnd)[-1].reason is protocol.EndReason.ERROR
 
 
 def run_recorded(tmp_path) -> bytes:
@@ -157,7 +153,7 @@ def run_recorded(tmp_path) -> bytes:
         assert run_session(emulator, host) == 0
     finally:
         emulator.stop()
-    assert host.of(CycleRequest)
+    assert host.of(protocol.CycleRequest)
     return bytes(host.received)
 
 

@@ -17,6 +17,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from valter import protocol
 from valter.protocol.ddcmp import (
     DEL,
     DLE,
@@ -34,20 +35,6 @@ from valter.protocol.ddcmp import (
     strt,
 )
 from valter.protocol.link import Link
-from valter.protocol.messages import (
-    AlterData,
-    AlterEnd,
-    AlterMode,
-    AlterStart,
-    CycleRequest,
-    EndReason,
-    Error,
-    ErrorCode,
-    LocationQuery,
-    MessageError,
-    Status,
-    decode,
-)
 
 FUZZ = os.environ.get("VALTER_FUZZ") == "1"
 EXAMPLES = 50_000 if FUZZ else 800
@@ -146,44 +133,49 @@ def test_mutated_streams_never_raise(frame_list, data) -> None:
 @given(st.binary(max_size=80))
 def test_message_decoder_raises_only_message_error(payload: bytes) -> None:
     try:
-        message = decode(payload)
-    except MessageError:
+        message = protocol.decode(payload)
+    except protocol.MessageError:
         return
-    assert decode(message.encode()) == message
+    assert protocol.decode(message.encode()) == message
 
 
 messages = st.one_of(
     st.builds(
-        AlterData,
+        protocol.AlterData,
         st.integers(0, 255),
         *[st.integers(-2048, 2047).map(lambda c: c / 100) for _ in range(3)],
         *[st.integers(-2048, 2047).map(lambda c: c / 1000) for _ in range(3)],
     ),
     st.builds(
-        CycleRequest,
+        protocol.CycleRequest,
         st.integers(0, 65535),
-        st.integers(0, 31).map(Status),
+        st.integers(0, 31).map(protocol.Status),
         st.integers(0, 5),
         st.lists(st.integers(-32768, 32767).map(lambda c: c / 100), max_size=6).map(tuple),
     ),
     st.builds(
-        AlterStart,
-        st.integers(0, 3).map(AlterMode),
+        protocol.AlterStart,
+        st.integers(0, 3).map(protocol.AlterMode),
         st.integers(1000, 65535),
         st.integers(1, 4),
         st.integers(0, 255),
         st.integers(0, 6),
     ),
-    st.builds(AlterEnd, st.integers(0, 65535), st.sampled_from(EndReason)),
-    st.builds(Error, st.integers(0, 65535), st.sampled_from(ErrorCode), st.integers(-32768, 32767)),
-    st.just(LocationQuery()),
+    st.builds(protocol.AlterEnd, st.integers(0, 65535), st.sampled_from(protocol.EndReason)),
+    st.builds(
+        protocol.Error,
+        st.integers(0, 65535),
+        st.sampled_from(protocol.ErrorCode),
+        st.integers(-32768, 32767),
+    ),
+    st.just(protocol.LocationQuery()),
 )
 
 
 @FAST
 @given(messages)
 def test_message_round_trip(message) -> None:
-    assert decode(message.encode()) == message
+    assert protocol.decode(message.encode()) == message
 
 
 @pytest.mark.fuzz
@@ -192,7 +184,7 @@ def test_mutation_fuzz_one_million_inputs() -> None:
     no exception, and every intact frame decoded but where a false frame explains it."""
     rng = random.Random(20261212)
     base = [
-        DataFrame(num=n, resp=n ^ 0x5A, data=AlterData(n, dz=0.5).encode()).encode()
+        DataFrame(num=n, resp=n ^ 0x5A, data=protocol.AlterData(n, dz=0.5).encode()).encode()
         for n in range(256)
     ] + [ack(3).encode(), nak(4, 2).encode(), rep(9).encode(), strt().encode(), stack().encode()]
     framer = Framer()
@@ -219,8 +211,8 @@ def test_mutation_fuzz_one_million_inputs() -> None:
         link.receive(noise + bytes(mutated), inputs * 1e-3)
         for item in items:
             if isinstance(item, DataFrame):
-                with contextlib.suppress(MessageError):
-                    decode(item.data)
+                with contextlib.suppress(protocol.MessageError):
+                    protocol.decode(item.data)
         inputs += 1
     decoded.update(i.encode() for i in framer.close() if not isinstance(i, FrameError))
     lost = sum(max(0, n - decoded[f]) for f, n in intact.items())

@@ -19,6 +19,7 @@ from tests.gateway_process_rig import (
     replay,
     stop_gateway,
 )
+from valter import protocol
 from valter.bus import (
     CycleState,
     LatestSubscriber,
@@ -27,16 +28,6 @@ from valter.bus import (
     status_key,
 )
 from valter.bus.payloads import UltrasoundSample
-from valter.protocol import (
-    AlterData,
-    AlterEnd,
-    AlterMode,
-    AlterStart,
-    CycleRequest,
-    EndReason,
-    Error,
-    ErrorCode,
-)
 from valter.recording import read_recording
 
 
@@ -80,8 +71,11 @@ def test_wall_clock_session_recovery_shutdown_and_replay(rig):
         # SIGTERM: ALTER_END from the host, exit 0, the recording flushed
         gateway.send_signal(signal.SIGTERM)
         seen = controller.collect(0.6)
-        assert any(isinstance(m, AlterEnd) and m.reason is EndReason.HOST_REQUEST for m in seen)
-        controller.send(AlterEnd(109, EndReason.HOST_REQUEST))
+        assert any(
+            isinstance(m, protocol.AlterEnd) and m.reason is protocol.EndReason.HOST_REQUEST
+            for m in seen
+        )
+        controller.send(protocol.AlterEnd(109, protocol.EndReason.HOST_REQUEST))
         controller.pump()
         code, summary = stop_gateway(gateway, signalled=True)
     finally:
@@ -129,12 +123,12 @@ def test_bad_sensor_data_holds_then_ends_alter(rig):
                 first = reply.vector
             if cycle > 8 and first is not None:
                 assert reply.vector == first  # non-cumulative hold: the offset is kept
-            ends = [m for m in controller.collect(0.0) if isinstance(m, AlterEnd)]
+            ends = [m for m in controller.collect(0.0) if isinstance(m, protocol.AlterEnd)]
             if ends:
                 break
         else:
-            ends = [m for m in controller.collect(0.5) if isinstance(m, AlterEnd)]
-        assert ends and ends[0].reason is EndReason.HOST_REQUEST
+            ends = [m for m in controller.collect(0.5) if isinstance(m, protocol.AlterEnd)]
+        assert ends and ends[0].reason is protocol.EndReason.HOST_REQUEST
         code, summary = stop_gateway(gateway)
     finally:
         sensor.close()
@@ -177,10 +171,10 @@ def test_host_fault_on_data_loss(rig):
     for cycle in range(200):  # no sensor at all: hold, then ERROR HOST_FAULT (breaks early)
         time.sleep(0.028)
         controller.request(cycle)
-        errors += [m for m in controller.collect(0.0) if isinstance(m, Error)]
+        errors += [m for m in controller.collect(0.0) if isinstance(m, protocol.Error)]
         if errors:
             break
-    assert errors and errors[0].code is ErrorCode.HOST_FAULT
+    assert errors and errors[0].code is protocol.ErrorCode.HOST_FAULT
     code, summary = stop_gateway(gateway)
     assert code == 0 and summary["cycles"] >= 4
 
@@ -214,12 +208,12 @@ def test_replay_reports_the_first_difference(rig, tmp_path, field, value):
 def test_a_version_1_controller_is_refused_and_named(rig):  # VER-3
     controller, _start, _zport, _record = rig
     gateway = gateway_up(rig)
-    v1 = AlterStart(AlterMode(3), first_cycle=4).encode()[:17]
+    v1 = protocol.AlterStart(protocol.AlterMode(3), first_cycle=4).encode()[:17]
     controller.link.send(v1, time.monotonic())
     controller._write(False)  # the rig writes what its link queued
-    errors = [m for m in controller.collect(1.0) if isinstance(m, Error)]
-    assert errors == [Error(4, ErrorCode.VERSION, 2)]
-    controller.send(CycleRequest(4))
-    assert not [m for m in controller.collect(0.5) if isinstance(m, AlterData)]
+    errors = [m for m in controller.collect(1.0) if isinstance(m, protocol.Error)]
+    assert errors == [protocol.Error(4, protocol.ErrorCode.VERSION, 2)]
+    controller.send(protocol.CycleRequest(4))
+    assert not [m for m in controller.collect(0.5) if isinstance(m, protocol.AlterData)]
     proc_code, summary = stop_gateway(gateway)
     assert proc_code == 0 and summary["sessions"] == 0 and summary["cycles"] == 0

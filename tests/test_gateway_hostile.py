@@ -13,14 +13,7 @@ import time
 
 import zenoh
 
-from tests.gateway_process_rig import (
-    Sensor,
-    edited_copy,
-    gateway_and_sensor,
-    gateway_up,
-    replay,
-    stop_gateway,
-)
+from tests import gateway_process_rig as gateway_rig
 from valter.bus import query_json, sensor_key, status_key
 from valter.protocol import AlterEnd, CycleRequest, EndReason, Error, ErrorCode, Status
 from valter.recording import read_recording
@@ -34,7 +27,7 @@ def _finish(proc: subprocess.Popen) -> tuple[int, dict, str]:
     return proc.returncode, (json.loads(lines[-1]) if lines else {"stderr": err}), err
 
 
-def _put(sensor: Sensor, data: bytes) -> None:
+def _put(sensor: gateway_rig.Sensor, data: bytes) -> None:
     """On the gateway's accepted sensor key; Zenoh may not drop it (a large or a rapid
     put may be dropped under the default congestion control)."""
     sensor.session.put(sensor.key, data, congestion_control=zenoh.CongestionControl.BLOCK)
@@ -46,7 +39,9 @@ def _ended(controller) -> bool:
 
 def test_a_sample_from_the_future_never_disables_the_data_age_watchdog(rig):
     controller, _start, _zport, _record = rig
-    gateway, sensor = gateway_and_sensor(rig, "--max-age-ms", "100", "--hold-limit-ms", "300")
+    gateway, sensor = gateway_rig.gateway_and_sensor(
+        rig, "--max-age-ms", "100", "--hold-limit-ms", "300"
+    )
     try:
         for session in range(2):  # ... nor in a later session
             controller.start_alter(mode=1)
@@ -63,7 +58,7 @@ def test_a_sample_from_the_future_never_disables_the_data_age_watchdog(rig):
                 raise AssertionError(f"session {session}: ALTER went on without sensor data")
             controller.send(AlterEnd(cycle, EndReason.HOST_REQUEST))
             controller.collect(0.3)
-        code, summary = stop_gateway(gateway)
+        code, summary = gateway_rig.stop_gateway(gateway)
     finally:
         sensor.close()
     assert code == 0 and summary["samples_rejected"]["future"] >= 1
@@ -74,7 +69,7 @@ def test_nested_and_oversized_payloads_stop_no_bookkeeping_and_replay_counts_rep
     tmp_path,
 ):
     controller, _start, _zport, record = rig
-    gateway, sensor = gateway_and_sensor(rig, "--max-age-ms", "2000")
+    gateway, sensor = gateway_rig.gateway_and_sensor(rig, "--max-age-ms", "2000")
     try:
         controller.start_alter(mode=3)
         for cycle in range(40):
@@ -84,7 +79,7 @@ def test_nested_and_oversized_payloads_stop_no_bookkeeping_and_replay_counts_rep
             sensor.sample(21.0)
             time.sleep(0.01)
             controller.request(cycle)
-        code, summary = stop_gateway(gateway)
+        code, summary = gateway_rig.stop_gateway(gateway)
     finally:
         sensor.close()
     assert code == 0, summary
@@ -97,7 +92,9 @@ def test_nested_and_oversized_payloads_stop_no_bookkeeping_and_replay_counts_rep
         return None if topic == "/gateway/correction" and data["cycle"] >= 30 else data
 
     # a recording that lacks replies the gateway wrote is not "reproduced"
-    run = replay(edited_copy(read_recording(record), tmp_path / "thinned.mcap", thin))
+    run = gateway_rig.replay(
+        gateway_rig.edited_copy(read_recording(record), tmp_path / "thinned.mcap", thin)
+    )
     assert run.returncode == 1, run.stdout
     assert "lacks 10" in run.stdout
 
@@ -106,7 +103,7 @@ def test_a_flood_of_unknown_ids_and_bad_samples_is_counted_not_logged_or_recorde
     rig,
 ):
     controller, _start, _zport, record = rig
-    gateway, sensor = gateway_and_sensor(rig, "--max-age-ms", "2000")
+    gateway, sensor = gateway_rig.gateway_and_sensor(rig, "--max-age-ms", "2000")
     stop = threading.Event()
 
     def flood() -> None:  # made-up ids on the gateway's robot, as fast as Python puts
@@ -153,7 +150,7 @@ def test_a_flood_of_unknown_ids_and_bad_samples_is_counted_not_logged_or_recorde
 
 def test_status_answers_its_own_key_fresh_and_refuses_floods(rig):
     controller, _start, _zport, _record = rig
-    gateway, sensor = gateway_and_sensor(rig)
+    gateway, sensor = gateway_rig.gateway_and_sensor(rig)
     key = status_key("puma")
     try:
         first = query_json(sensor.session, key)
@@ -185,7 +182,7 @@ def test_status_answers_its_own_key_fresh_and_refuses_floods(rig):
             controller.request(cycle)
         stop.set()
         thread.join()
-        code, summary = stop_gateway(gateway)
+        code, summary = gateway_rig.stop_gateway(gateway)
     finally:
         sensor.close()
     assert code == 0 and summary["cycles"] == 40
@@ -199,7 +196,7 @@ def test_misses_are_counted_as_the_controller_counted_them(rig):
     ERROR REPLY_TIMEOUT arg 5; the controller counted 5 misses, and they reach the
     gateway all at once when it runs again (SIGSTOP, a VM pause)."""
     controller, _start, _zport, _record = rig
-    gateway = gateway_up(rig)
+    gateway = gateway_rig.gateway_up(rig)
     controller.start_alter(mode=3)
     for cycle in range(10):
         time.sleep(0.028)
@@ -212,7 +209,7 @@ def test_misses_are_counted_as_the_controller_counted_them(rig):
     link.send(AlterEnd(14, EndReason.ERROR).encode(), now)
     controller._write(False)
     controller.collect(0.5)
-    code, summary = stop_gateway(gateway)
+    code, summary = gateway_rig.stop_gateway(gateway)
     assert code == 0
     assert summary["misses"] == 5, summary
     assert summary["misses_seen_by_controller"] == {
@@ -294,7 +291,7 @@ def test_a_session_that_starts_in_the_same_read_as_the_last_one_ends_is_answered
     from valter.protocol import AlterMode, AlterStart
 
     controller, _start, _zport, _record = rig
-    gateway = gateway_up(rig)
+    gateway = gateway_rig.gateway_up(rig)
     controller.start_alter(mode=3)
     for cycle in range(5):
         controller.request(cycle)
@@ -305,5 +302,5 @@ def test_a_session_that_starts_in_the_same_read_as_the_last_one_ends_is_answered
     controller._write(False)
     for cycle in range(5):
         assert controller.request(cycle).cycle == cycle
-    code, summary = stop_gateway(gateway)
+    code, summary = gateway_rig.stop_gateway(gateway)
     assert code == 0 and summary["cycles"] == 10 and summary["sessions"] >= 1

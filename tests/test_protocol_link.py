@@ -7,26 +7,15 @@ import random
 
 import pytest
 
+from valter import protocol
 from valter.protocol.ddcmp import ControlFrame, ControlType, DataFrame, Framer
-from valter.protocol.link import (
-    DuplicateDiscarded,
-    Link,
-    LinkError,
-    LinkRestarted,
-    LinkState,
-    LinkUp,
-    MessageReceived,
-    RepTimeout,
-    Retransmitting,
-    link_up,
-)
 
 
 class Line:
     """Two links joined by a line whose faults the test chooses frame by frame."""
 
     def __init__(self, **kwargs: float) -> None:
-        self.a, self.b = Link(**kwargs), Link(**kwargs)
+        self.a, self.b = protocol.Link(**kwargs), protocol.Link(**kwargs)
         self.received: dict[str, list[bytes]] = {"a": [], "b": []}
         self.events: dict[str, list[object]] = {"a": [], "b": []}
         self.now = 0.0
@@ -37,7 +26,7 @@ class Line:
         self.run()
         assert self.a.running and self.b.running
 
-    def _frames(self, link: Link) -> list[bytes]:
+    def _frames(self, link: protocol.Link) -> list[bytes]:
         framer = Framer()
         return [f.encode() for f in framer.feed(link.data_to_send())]
 
@@ -51,7 +40,7 @@ class Line:
                     line = fault(name, raw) if fault else raw
                     for ev in dst.receive(line, self.now):
                         self.events[peer].append(ev)
-                        if isinstance(ev, MessageReceived):
+                        if isinstance(ev, protocol.MessageReceived):
                             self.received[peer].append(ev.payload)
             if not moved:
                 return
@@ -65,7 +54,7 @@ class Line:
 def test_startup_both_sides_and_piggybacked_ack() -> None:
     line = Line(ack_delay=0.05)
     line.start()
-    assert any(isinstance(e, LinkUp) for e in line.events["a"])
+    assert any(isinstance(e, protocol.LinkUp) for e in line.events["a"])
     line.a.send(b"request", line.now)
     line.run()
     assert line.received["b"] == [b"request"]
@@ -79,16 +68,16 @@ def test_startup_both_sides_and_piggybacked_ack() -> None:
 
 
 def test_send_before_running_is_refused() -> None:
-    link = Link()
-    with pytest.raises(LinkError, match="not running"):
+    link = protocol.Link()
+    with pytest.raises(protocol.LinkError, match="not running"):
         link.send(b"x", 0.0)
 
 
 def test_link_up_names_the_states_a_failed_start_up_left() -> None:
-    a, b = Link(), Link()
+    a, b = protocol.Link(), protocol.Link()
     b.start = lambda now, **_: None  # b stays halted and ignores a's STRT
-    with pytest.raises(LinkError, match="left the links ISTRT and HALTED"):
-        link_up(a, b)
+    with pytest.raises(protocol.LinkError, match="left the links ISTRT and HALTED"):
+        protocol.link_up(a, b)
 
 
 @pytest.mark.parametrize("size", [0, 16384])
@@ -129,7 +118,7 @@ def test_corrupted_frame_is_naked_and_retransmitted() -> None:
     line.run(corrupt_first_data)
     assert line.received["b"] == [b"one", b"two"]
     assert line.b.counters.naks_sent == 1
-    assert any(isinstance(e, Retransmitting) and e.reason == 2 for e in line.events["a"])
+    assert any(isinstance(e, protocol.Retransmitting) and e.reason == 2 for e in line.events["a"])
 
 
 def test_dropped_frame_is_recovered_by_rep() -> None:
@@ -148,7 +137,7 @@ def test_dropped_frame_is_recovered_by_rep() -> None:
     assert line.received["b"] == []
     line.advance(0.06)  # REP timer
     line.run()
-    assert any(isinstance(e, RepTimeout) for e in line.events["a"])
+    assert any(isinstance(e, protocol.RepTimeout) for e in line.events["a"])
     assert line.received["b"] == [b"lost"]
     assert line.a.outstanding == 0
 
@@ -163,7 +152,7 @@ def test_duplicated_frame_is_suppressed() -> None:
     line.a.send(b"once", line.now)
     line.run(duplicate_data)
     assert line.received["b"] == [b"once"]
-    assert any(isinstance(e, DuplicateDiscarded) for e in line.events["b"])
+    assert any(isinstance(e, protocol.DuplicateDiscarded) for e in line.events["b"])
 
 
 def test_sequence_numbers_wrap_and_window_limits_outstanding() -> None:
@@ -185,16 +174,16 @@ def test_peer_restart_is_reported_and_link_comes_back() -> None:
     line.run(lambda s, raw: b"" if raw[0] == 0x81 else raw)  # never arrives
     line.b.start(line.now)  # B power-cycles
     line.run()
-    assert any(isinstance(e, LinkRestarted) and e.lost == 1 for e in line.events["a"])
-    assert line.a.state is LinkState.RUNNING and line.b.state is LinkState.RUNNING
+    assert any(isinstance(e, protocol.LinkRestarted) and e.lost == 1 for e in line.events["a"])
+    assert line.a.state is protocol.LinkState.RUNNING and line.b.state is protocol.LinkState.RUNNING
     line.a.send(b"after", line.now)
     line.run()
     assert line.received["b"] == [b"after"]
 
 
 def test_rep_answered_with_nak_when_numbers_disagree() -> None:
-    link, peer = Link(ack_delay=0.0), Link(ack_delay=0.0)
-    link_up(link, peer)
+    link, peer = protocol.Link(ack_delay=0.0), protocol.Link(ack_delay=0.0)
+    protocol.link_up(link, peer)
     rep5 = ControlFrame(ControlType.REP, num=5).encode()
     link.receive(rep5, 0.0)
     reply = Framer().feed(link.data_to_send())
@@ -241,5 +230,5 @@ def test_repeated_old_acks_do_not_hold_off_the_rep_timer() -> None:
         line.run()
     line.advance(0.0)
     line.run()
-    assert any(isinstance(e, RepTimeout) for e in line.events["a"])
+    assert any(isinstance(e, protocol.RepTimeout) for e in line.events["a"])
     assert line.received["b"] == [b"lost"]

@@ -9,17 +9,7 @@ from __future__ import annotations
 import pytest
 
 from tests.paced_pair import PacedPair
-from valter.protocol import (
-    AlterEnd,
-    AlterStart,
-    CycleRequest,
-    EndReason,
-    Error,
-    ErrorCode,
-    LocationQuery,
-    LocationReport,
-    Status,
-)
+from valter import protocol
 
 LOCATIONS = """\
 .LOCATIONS
@@ -38,20 +28,25 @@ IDLE = ".PROGRAM t()\n    DELAY 2\n.END\n" + LOCATIONS
 
 
 def missed(pair: PacedPair) -> list[int]:
-    return [r.cycle for r in pair.of(CycleRequest) if r.status & Status.REPLY_MISSED]
+    return [
+        r.cycle for r in pair.of(protocol.CycleRequest) if r.status & protocol.Status.REPLY_MISSED
+    ]
 
 
 @pytest.mark.parametrize("baud", [9600, 19200, 38400])
 def test_a_session_starts_and_runs_without_a_miss_at_every_rate(baud: int) -> None:
     pair = PacedPair(ONE, baud)
     pair.run(60)
-    assert pair.of(AlterStart) and pair.of(AlterEnd)[-1].reason is EndReason.PROGRAM
+    assert (
+        pair.of(protocol.AlterStart)
+        and pair.of(protocol.AlterEnd)[-1].reason is protocol.EndReason.PROGRAM
+    )
     assert missed(pair) == [] and pair.session.counters.misses == 0
-    assert not pair.of(Error)  # 9600 baud v1: REPLY_TIMEOUT within five cycles
+    assert not pair.of(protocol.Error)  # 9600 baud v1: REPLY_TIMEOUT within five cycles
     # every request answered on time, but the last L - 1 replies, in flight at the end
     counters = pair.session.counters
-    lead = pair.of(AlterStart)[0].reply_lead
-    assert counters.replies + counters.late == len(pair.of(CycleRequest))
+    lead = pair.of(protocol.AlterStart)[0].reply_lead
+    assert counters.replies + counters.late == len(pair.of(protocol.CycleRequest))
     assert (
         counters.late == lead - 1 == len([e for e in pair.events("late_reply") if e["in_flight"]])
     )
@@ -63,9 +58,12 @@ def test_altoff_directly_followed_by_alton_six_sessions_without_a_miss(baud: int
 
     pair = PacedPair(BACK_TO_BACK, baud)
     pair.run(400)
-    ends = pair.of(AlterEnd)
-    assert len(pair.of(AlterStart)) == 6 and [e.reason for e in ends] == [EndReason.PROGRAM] * 6
-    assert missed(pair) == [] and not pair.of(Error)
+    ends = pair.of(protocol.AlterEnd)
+    assert (
+        len(pair.of(protocol.AlterStart)) == 6
+        and [e.reason for e in ends] == [protocol.EndReason.PROGRAM] * 6
+    )
+    assert missed(pair) == [] and not pair.of(protocol.Error)
     # outside finding 6: at 9600 (L = 2) the last reply's ACK waits behind the burst and the
     # host's REP fires once per handover, as TIM-8's table says; none at 19200 and 38400
     fires = altoff_alton_handover(budget(baud)).rep_fires
@@ -77,9 +75,9 @@ def test_altoff_directly_followed_by_alton_six_sessions_without_a_miss(baud: int
 def test_no_spurious_rep_around_location_reports(baud: int) -> None:
     pair = PacedPair(IDLE, baud)
     pair.run(5)
-    pair.host_send(LocationQuery())
+    pair.host_send(protocol.LocationQuery())
     pair.run(20)
-    assert pair.of(LocationReport)  # the answer to the query
+    assert pair.of(protocol.LocationReport)  # the answer to the query
     assert pair.session.link.counters.reps_sent == 0
     assert pair.host.counters.reps_sent == 0
     start = PacedPair(ONE, baud)  # ALTER_START + LOCATION_REPORT back to back
@@ -91,8 +89,8 @@ def test_replies_in_flight_after_a_time_out_draw_no_not_active() -> None:
     # a host that answers every request 30 ms after it arrived: every reply is late at 9600
     pair = PacedPair(ONE, 9600, host_s=0.030, timeout_cycles=3)
     pair.run(40)
-    codes = [e.code for e in pair.of(Error)]
-    assert codes == [ErrorCode.REPLY_TIMEOUT]  # v1 added NOT_ACTIVE for a reply in flight
+    codes = [e.code for e in pair.of(protocol.Error)]
+    assert codes == [protocol.ErrorCode.REPLY_TIMEOUT]  # v1 added NOT_ACTIVE for a reply in flight
     assert pair.session.counters.not_active == 0
     late = pair.events("late_reply")
     assert any(e["in_flight"] for e in late)
@@ -108,11 +106,11 @@ def test_one_broken_request_is_recovered_inside_the_default_time_out(baud: int, 
     first = pair.session.alter.first
     pair.break_request(first + 5, how)
     pair.run(60)
-    assert not pair.of(Error), pair.of(Error)  # TIM-9: no REPLY_TIMEOUT
-    assert pair.of(AlterEnd)[-1].reason is EndReason.PROGRAM
+    assert not pair.of(protocol.Error), pair.of(protocol.Error)  # TIM-9: no REPLY_TIMEOUT
+    assert pair.of(protocol.AlterEnd)[-1].reason is protocol.EndReason.PROGRAM
     link = pair.session.link.counters
     assert (link.naks_received if how == "corrupt" else link.reps_sent) >= 1
-    tolerance = pair.of(AlterStart)[0].timeout_cycles
+    tolerance = pair.of(protocol.AlterStart)[0].timeout_cycles
     assert tolerance == budget(baud).default_timeout_cycles
     assert pair.session.counters.misses <= tolerance
 
@@ -127,8 +125,8 @@ def test_a_paced_host_answering_just_inside_the_deadline_is_never_late(baud: int
     deadline = budget(baud).host_deadline_s
     pair = PacedPair(ONE, baud, host_s=deadline - 0.001, paced_host=True)
     pair.run(60)
-    assert pair.of(AlterEnd)[-1].reason is EndReason.PROGRAM
-    assert missed(pair) == [] and not pair.of(Error)
+    assert pair.of(protocol.AlterEnd)[-1].reason is protocol.EndReason.PROGRAM
+    assert missed(pair) == [] and not pair.of(protocol.Error)
     late = [e for e in pair.events("late_reply") if not e["in_flight"]]
     assert late == [] and pair.session.counters.replies >= 15
 
@@ -154,7 +152,7 @@ def test_one_nak_costs_the_consecutive_misses_of_the_tim9_table(baud: int, at_de
     pair.run(1)
     pair.break_request(pair.session.alter.first + 5, "corrupt")
     pair.run(60)
-    assert pair.session.link.counters.naks_received == 1 and not pair.of(Error)
+    assert pair.session.link.counters.naks_received == 1 and not pair.of(protocol.Error)
     assert _longest_run(missed(pair)) == nak_recovery(b, host_s=host_s).misses
 
 
@@ -165,7 +163,7 @@ def test_a_time_out_during_link_recovery_does_not_blame_the_version() -> None:
     pair.run(1)
     pair.break_request(pair.session.alter.first, "corrupt")  # costs 6 misses at 9600
     pair.run(40)
-    assert [e.code for e in pair.of(Error)] == [ErrorCode.REPLY_TIMEOUT]
+    assert [e.code for e in pair.of(protocol.Error)] == [protocol.ErrorCode.REPLY_TIMEOUT]
     end = next(e for e in pair.events("alter_end") if e["reason"] == "ERROR")
     assert end["replies"] == 0 and "held up" in end["hint"]
     assert "speak" not in end["hint"]

@@ -10,30 +10,16 @@ import sys
 from emulator.offset import AlterIncrement, AlterLimits, PathOffset
 from gateway.session import HostSession, LinkNotice, NoticeKind, Started
 from tests.test_emulator_session_wire import Wire
+from valter import protocol
 from valter.kinematics.rigid import IDENTITY
-from valter.protocol import (
-    AlterData,
-    AlterEnd,
-    AlterMode,
-    AlterStart,
-    CycleRequest,
-    EndReason,
-    Error,
-    ErrorCode,
-    Link,
-    LocationReport,
-    MessageReceived,
-    decode,
-    link_up,
-)
 from valter.protocol.crc import crc16
 from valter.protocol.ddcmp import DLE, DataFrame
 from valter.protocol.messages import PROTOCOL_VERSION
 
 
-def linked() -> tuple[Link, Link]:
-    a, b = Link(ack_delay=0.01), Link(ack_delay=0.01)
-    link_up(a, b)
+def linked() -> tuple[protocol.Link, protocol.Link]:
+    a, b = protocol.Link(ack_delay=0.01), protocol.Link(ack_delay=0.01)
+    protocol.link_up(a, b)
     return a, b
 
 
@@ -76,7 +62,7 @@ def test_sequence_numbers_restart_at_one_after_a_restart() -> None:  # LNK-1
     b.send(b"\x12", 1.0)
     frame = b.data_to_send()
     assert frame[4] == 1  # NUM
-    assert any(isinstance(e, MessageReceived) for e in a.receive(frame, 1.0))
+    assert any(isinstance(e, protocol.MessageReceived) for e in a.receive(frame, 1.0))
 
 
 def test_a_frame_for_another_address_acknowledges_nothing() -> None:  # FRM-16
@@ -84,27 +70,27 @@ def test_a_frame_for_another_address_acknowledges_nothing() -> None:  # FRM-16
     a.send(b"\x12", 0.0)
     a.data_to_send()
     foreign = DataFrame(num=1, resp=1, data=b"\x12", addr=2).encode()
-    assert not any(isinstance(e, MessageReceived) for e in a.receive(foreign, 0.0))
+    assert not any(isinstance(e, protocol.MessageReceived) for e in a.receive(foreign, 0.0))
     assert a.outstanding == 1 and a.counters.rejected == {"address": 1}
 
 
 def test_a_second_reply_for_a_cycle_is_a_duplicate_not_late() -> None:  # CYC-6
     wire = Wire()
     wire.cycle(3)  # the host answers every request at once
-    request = wire.of(CycleRequest)[-1]
+    request = wire.of(protocol.CycleRequest)[-1]
     wire.cycle()  # its reply was applied at this boundary
-    wire.send(AlterData(request.cycle & 0xFF).encode())  # the same reply again
+    wire.send(protocol.AlterData(request.cycle & 0xFF).encode())  # the same reply again
     counters = wire.session.counters
     assert counters.duplicate_replies == 1 and counters.late == 0  # v1: late 1, duplicates 0
-    assert not wire.of(Error)
+    assert not wire.of(protocol.Error)
 
 
 def test_the_host_end_reason_is_not_checked_but_counted() -> None:  # MSG-10
     wire = Wire()
     wire.cycle(4)
-    wire.send(AlterEnd(4, EndReason.PROGRAM).encode())
+    wire.send(protocol.AlterEnd(4, protocol.EndReason.PROGRAM).encode())
     wire.cycle()
-    assert wire.of(AlterEnd)[-1].reason is EndReason.HOST_REQUEST
+    assert wire.of(protocol.AlterEnd)[-1].reason is protocol.EndReason.HOST_REQUEST
     assert wire.session.counters.host_end_other_reason == 1
 
 
@@ -112,14 +98,14 @@ def test_non_cumulative_sessions_announce_reachable_total_limits() -> None:  # L
     non_cumulative, cumulative = Wire(mode=2), Wire(mode=3)
     non_cumulative.cycle(2)
     cumulative.cycle(2)
-    start = non_cumulative.of(AlterStart)[0]
+    start = non_cumulative.of(protocol.AlterStart)[0]
     assert start.total_limit_deg == 2.047 and start.total_limit_mm == 20.0
-    assert cumulative.of(AlterStart)[0].total_limit_deg == 5.0
+    assert cumulative.of(protocol.AlterStart)[0].total_limit_deg == 5.0
 
 
 def test_clamped_excess_is_discarded_in_cumulative_mode() -> None:  # LIM-3
     alter = PathOffset(
-        AlterMode.CUMULATIVE | AlterMode.WORLD,
+        protocol.AlterMode.CUMULATIVE | protocol.AlterMode.WORLD,
         internal=False,
         limits=AlterLimits(2.0, 0.5, 1.0, 5.0),
         timeout_cycles=3,
@@ -135,13 +121,13 @@ def test_clamped_excess_is_discarded_in_cumulative_mode() -> None:  # LIM-3
 def test_controller_ends_alter_on_error_version() -> None:  # VER-4, SES-6
     wire = Wire()
     wire.cycle(3)
-    wire.send(Error(3, ErrorCode.VERSION, 3).encode())
+    wire.send(protocol.Error(3, protocol.ErrorCode.VERSION, 3).encode())
     wire.cycle()
     tail = wire.received[-3:]
-    assert isinstance(tail[0], Error) and tail[0].code is ErrorCode.VERSION
+    assert isinstance(tail[0], protocol.Error) and tail[0].code is protocol.ErrorCode.VERSION
     assert tail[0].arg == PROTOCOL_VERSION
-    assert isinstance(tail[1], AlterEnd) and tail[1].reason is EndReason.ERROR
-    assert isinstance(tail[2], LocationReport)
+    assert isinstance(tail[1], protocol.AlterEnd) and tail[1].reason is protocol.EndReason.ERROR
+    assert isinstance(tail[2], protocol.LocationReport)
     message = next(e for e in wire.session.events if e["event"] == "error")["message"]
     assert "val2-alter/3" in message and "val2-alter/2" in message
     # MSG-12: the arm stops at the next boundary, which the ERROR carries, one more than
@@ -162,17 +148,17 @@ def test_a_stop_that_is_not_a_time_out_names_no_version_cause() -> None:  # VER-
     wire = Wire()
     wire.reply = lambda r: None
     wire.cycle(2)  # requests sent, no reply yet, far from the time-out
-    wire.session.controller.stop(ErrorCode.JOINT_LIMIT, "*Joint 1 at limit*")
+    wire.session.controller.stop(protocol.ErrorCode.JOINT_LIMIT, "*Joint 1 at limit*")
     wire.cycle(2)
     end = next(e for e in wire.session.events if e["event"] == "alter_end")
     assert end["reason"] == "ERROR" and "hint" not in end  # VER-5 is for a CYC-5 time-out
 
 
-def host_on_link(baud: int | None = None) -> tuple[HostSession, Link]:
+def host_on_link(baud: int | None = None) -> tuple[HostSession, protocol.Link]:
     """A host session whose link is up with a controller link (``baud``: the host's line
     model's rate; None: no line model)."""
-    controller = Link()
-    host = HostSession(19200, Link() if baud is None else Link(baud=baud))
+    controller = protocol.Link()
+    host = HostSession(19200, protocol.Link() if baud is None else protocol.Link(baud=baud))
     controller.start(0.0)
     host.start(0.0)
     for _ in range(3):
@@ -181,39 +167,43 @@ def host_on_link(baud: int | None = None) -> tuple[HostSession, Link]:
     return host, controller
 
 
-def deliver(controller: Link, host: HostSession, payload: bytes) -> list:
+def deliver(controller: protocol.Link, host: HostSession, payload: bytes) -> list:
     controller.send(payload, 0.0)
     return host.feed(controller.data_to_send(), 0.0)
 
 
-def from_host(controller: Link, host: HostSession) -> list:
+def from_host(controller: protocol.Link, host: HostSession) -> list:
     events = controller.receive(host.data_to_send(), 0.0)
-    return [decode(e.payload) for e in events if isinstance(e, MessageReceived)]
+    return [protocol.decode(e.payload) for e in events if isinstance(e, protocol.MessageReceived)]
 
 
 def test_host_refuses_a_v1_alter_start_and_answers_no_request() -> None:  # VER-3
     host, controller = host_on_link()
-    v1 = AlterStart(AlterMode.CUMULATIVE, first_cycle=7).encode()[:17]
+    v1 = protocol.AlterStart(protocol.AlterMode.CUMULATIVE, first_cycle=7).encode()[:17]
     events = deliver(controller, host, v1)
     notice = next(e for e in events if isinstance(e, LinkNotice))
     assert notice.kind is NoticeKind.VERSION
     assert "val2-alter/1" in notice.detail and "val2-alter/2" in notice.detail
     sent = from_host(controller, host)
-    assert sent == [Error(7, ErrorCode.VERSION, PROTOCOL_VERSION)]
-    deliver(controller, host, CycleRequest(7).encode())
+    assert sent == [protocol.Error(7, protocol.ErrorCode.VERSION, PROTOCOL_VERSION)]
+    deliver(controller, host, protocol.CycleRequest(7).encode())
     assert host.alter is None and host.counters["requests_without_alter"] == 1
 
 
 def test_host_reports_unreachable_limits_and_capping() -> None:  # LIM-4, LIM-5
     host, controller = host_on_link()
-    events = deliver(controller, host, AlterStart(AlterMode.WORLD, total_limit_deg=5.0).encode())
+    events = deliver(
+        controller,
+        host,
+        protocol.AlterStart(protocol.AlterMode.WORLD, total_limit_deg=5.0).encode(),
+    )
     started = next(e for e in events if isinstance(e, Started))
     assert started.unreachable == ("total_limit_deg",)
     assert host.counters["total_limit_unreachable"] == 1
-    deliver(controller, host, CycleRequest(0).encode())
-    host.reply(AlterData(0, dx=20.47), 0.0)
+    deliver(controller, host, protocol.CycleRequest(0).encode())
+    host.reply(protocol.AlterData(0, dx=20.47), 0.0)
     assert host.counters["capped_at_wire_range"] == 1
-    host.reply(AlterData(0), 0.0)  # a second reply for request 0: not sent (CYC-9)
+    host.reply(protocol.AlterData(0), 0.0)  # a second reply for request 0: not sent (CYC-9)
     assert host.counters["reply_refused_duplicate"] == 1
     assert len(from_host(controller, host)) == 1
 
@@ -229,7 +219,7 @@ def decode_cli(data: bytes) -> tuple[int, list[dict]]:
 
 
 def test_decode_refuses_a_location_report_with_o_190() -> None:  # MSG-9
-    report = bytearray(LocationReport(0, 0, 0, 0, 0, 0, 0, (0,) * 6).encode())
+    report = bytearray(protocol.LocationReport(0, 0, 0, 0, 0, 0, 0, (0,) * 6).encode())
     report[15:19] = (190_000).to_bytes(4, "little", signed=True)
     code, rows = decode_cli(DataFrame(num=1, resp=0, data=bytes(report)).encode())
     assert code == 1 and "O = 190" in rows[0]["message_error"]
@@ -248,45 +238,45 @@ def test_decode_prints_maintenance_frames_as_captured() -> None:  # FRM-4
 
 
 def test_the_host_knows_before_the_controller_that_a_reply_will_be_late() -> None:  # CYC-3
-    controller = Link()
-    host = HostSession(19200, Link(baud=19200))
+    controller = protocol.Link()
+    host = HostSession(19200, protocol.Link(baud=19200))
     controller.start(0.0)
     host.start(0.0)
     for _ in range(3):
         host.feed(controller.data_to_send(), 0.0)
         controller.receive(host.data_to_send(), 0.0)
-    deliver(controller, host, AlterStart(AlterMode.CUMULATIVE, first_cycle=5).encode())
-    controller.send(CycleRequest(5).encode(), 0.0)
+    deliver(
+        controller, host, protocol.AlterStart(protocol.AlterMode.CUMULATIVE, first_cycle=5).encode()
+    )
+    controller.send(protocol.CycleRequest(5).encode(), 0.0)
     host.feed(controller.data_to_send(), 0.0099)  # the request's last byte, 9.9 ms on
-    host.reply(AlterData(5), 0.012)  # within D = 5.16 ms: on time
-    controller.send(CycleRequest(6).encode(), 0.028)
+    host.reply(protocol.AlterData(5), 0.012)  # within D = 5.16 ms: on time
+    controller.send(protocol.CycleRequest(6).encode(), 0.028)
     host.feed(controller.data_to_send(), 0.0379)
-    host.reply(AlterData(6), 0.050)  # 12 ms after: its last byte lands after 28 ms - 1 ms
+    host.reply(protocol.AlterData(6), 0.050)  # 12 ms after: its last byte lands after 28 ms - 1 ms
     assert host.counters.get("replies_late") == 1
 
 
 def test_strt_during_start_up_is_answered_with_stack_again() -> None:  # LNK-3
-    from valter.protocol import LinkState
     from valter.protocol.ddcmp import strt
 
-    b = Link()
+    b = protocol.Link()
     b.start(0.0)
     b.data_to_send()
     b.receive(strt().encode(), 0.0)
-    assert b.state is LinkState.ASTRT and b.data_to_send()[1] == 7  # STACK
+    assert b.state is protocol.LinkState.ASTRT and b.data_to_send()[1] == 7  # STACK
     b.receive(strt().encode(), 0.5)  # the peer repeated its STRT
-    assert b.state is LinkState.ASTRT and b.data_to_send()[1] == 7
+    assert b.state is protocol.LinkState.ASTRT and b.data_to_send()[1] == 7
 
 
 def test_reserved_status_bits_are_ignored_by_the_host() -> None:  # MSG-6
     from gateway.session import Request
-    from valter.protocol import Status
 
     host, controller = host_on_link()
-    deliver(controller, host, AlterStart(AlterMode.CUMULATIVE).encode())
-    events = deliver(controller, host, CycleRequest(0, Status(0x81)).encode())
+    deliver(controller, host, protocol.AlterStart(protocol.AlterMode.CUMULATIVE).encode())
+    events = deliver(controller, host, protocol.CycleRequest(0, protocol.Status(0x81)).encode())
     request = next(e for e in events if isinstance(e, Request)).request
-    assert request.status & Status.MOVING and int(request.status) == 0x81
+    assert request.status & protocol.Status.MOVING and int(request.status) == 0x81
 
 
 def test_sessions_remember_only_the_one_before() -> None:  # CYC-7, bounded memory
@@ -325,14 +315,16 @@ def test_the_host_drops_a_reply_whose_boundary_has_passed() -> None:  # CYC-9
     # outside finding 5: after a host stall the replies to requests read together were
     # all sent, already late, and pushed the current reply late too
     host, controller = host_on_link(baud=19200)
-    deliver(controller, host, AlterStart(AlterMode.CUMULATIVE, first_cycle=5).encode())
+    deliver(
+        controller, host, protocol.AlterStart(protocol.AlterMode.CUMULATIVE, first_cycle=5).encode()
+    )
     for k, when in ((5, 0.0), (6, 0.028), (7, 0.056)):  # read at once after a 60 ms stall
-        controller.send(CycleRequest(k).encode(), when)
+        controller.send(protocol.CycleRequest(k).encode(), when)
     host.feed(controller.data_to_send(), 0.0660)
     for k in (5, 6, 7):  # L = 1: 5 and 6 can only be late, 7 is still on time
-        host.reply(AlterData(k), 0.0661)
+        host.reply(protocol.AlterData(k), 0.0661)
     assert host.counters.get("replies_stale_dropped") == 2
-    replies = [m for m in from_host(controller, host) if isinstance(m, AlterData)]
+    replies = [m for m in from_host(controller, host) if isinstance(m, protocol.AlterData)]
     assert [r.cycle for r in replies] == [7]
 
 
@@ -340,19 +332,21 @@ def test_the_host_knows_before_computing_which_replies_it_will_not_send() -> Non
     # independent review: the corrector was stepped for replies then dropped, so its
     # cumulative total drifted from the offset the controller had
     host, controller = host_on_link(baud=19200)
-    assert host.refusal(CycleRequest(5)) == "no_session"
-    deliver(controller, host, AlterStart(AlterMode.CUMULATIVE, first_cycle=5).encode())
+    assert host.refusal(protocol.CycleRequest(5)) == "no_session"
+    deliver(
+        controller, host, protocol.AlterStart(protocol.AlterMode.CUMULATIVE, first_cycle=5).encode()
+    )
     for k, when in ((5, 0.0), (6, 0.028), (7, 0.056)):
-        controller.send(CycleRequest(k).encode(), when)
+        controller.send(protocol.CycleRequest(k).encode(), when)
     host.feed(controller.data_to_send(), 0.0660)
-    assert [host.refusal(CycleRequest(k)) for k in (5, 6, 7)] == ["stale", "stale", None]
-    assert host.refusal(CycleRequest(9)) == "wrong_cycle"  # not requested yet
-    host.reply(AlterData(7), 0.0661)
-    assert host.refusal(CycleRequest(7)) == "duplicate"
+    assert [host.refusal(protocol.CycleRequest(k)) for k in (5, 6, 7)] == ["stale", "stale", None]
+    assert host.refusal(protocol.CycleRequest(9)) == "wrong_cycle"  # not requested yet
+    host.reply(protocol.AlterData(7), 0.0661)
+    assert host.refusal(protocol.CycleRequest(7)) == "duplicate"
 
 
 def test_no_reply_goes_out_while_no_session_is_active() -> None:  # CYC-9
     host, controller = host_on_link()
-    host.reply(AlterData(3), 0.0)
+    host.reply(protocol.AlterData(3), 0.0)
     assert host.counters.get("reply_refused_no_session") == 1
-    assert not [m for m in from_host(controller, host) if isinstance(m, AlterData)]
+    assert not [m for m in from_host(controller, host) if isinstance(m, protocol.AlterData)]

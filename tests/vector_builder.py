@@ -15,23 +15,11 @@ from typing import Any
 
 from tests.link_vectors import link_file
 from tests.vector_rules import rules
+from valter import protocol
 from valter.protocol import ddcmp
 from valter.protocol.crc import crc16
 from valter.protocol.ddcmp import DataFrame, Framer, NakReason
 from valter.protocol.describe import describe, message_fields
-from valter.protocol.messages import (
-    AlterData,
-    AlterEnd,
-    AlterMode,
-    AlterStart,
-    CycleRequest,
-    EndReason,
-    Error,
-    ErrorCode,
-    LocationQuery,
-    LocationReport,
-    Status,
-)
 
 VECTORS = Path(__file__).resolve().parent.parent / "protocols" / "vectors"
 
@@ -52,24 +40,36 @@ def _vector(name: str, description: str, data: bytes) -> dict[str, Any]:
 
 
 MESSAGES = [
-    ("alter-start-default", AlterStart(AlterMode.CUMULATIVE | AlterMode.WORLD)),
-    ("alter-start-tool-noncumulative", AlterStart(AlterMode(0), reply_lead=2, feedback_joints=0)),
+    (
+        "alter-start-default",
+        protocol.AlterStart(protocol.AlterMode.CUMULATIVE | protocol.AlterMode.WORLD),
+    ),
+    (
+        "alter-start-tool-noncumulative",
+        protocol.AlterStart(protocol.AlterMode(0), reply_lead=2, feedback_joints=0),
+    ),
     (
         "alter-start-max",
-        AlterStart(AlterMode.WORLD, 65535, 4, 255, 6, 20.47, 2.047, 655.35, 65.535, 65535),
+        protocol.AlterStart(
+            protocol.AlterMode.WORLD, 65535, 4, 255, 6, 20.47, 2.047, 655.35, 65.535, 65535
+        ),
     ),
-    ("cycle-request-no-feedback", CycleRequest(0)),
+    ("cycle-request-no-feedback", protocol.CycleRequest(0)),
     (
         "cycle-request-two-joints",
-        CycleRequest(1234, Status.MOVING | Status.REPLY_MISSED, 2, (-12.34, 225.0)),
+        protocol.CycleRequest(
+            1234, protocol.Status.MOVING | protocol.Status.REPLY_MISSED, 2, (-12.34, 225.0)
+        ),
     ),
     (
         "cycle-request-six-joints-limits",
-        CycleRequest(65535, Status(0x1F), 5, (327.67, -327.68, 0.01, -0.01, 266.0, -266.0)),
+        protocol.CycleRequest(
+            65535, protocol.Status(0x1F), 5, (327.67, -327.68, 0.01, -0.01, 266.0, -266.0)
+        ),
     ),
     (
         "location-report",
-        LocationReport(
+        protocol.LocationReport(
             7,
             600.25,
             -150.5,
@@ -83,19 +83,19 @@ MESSAGES = [
             flip=True,
         ),
     ),
-    ("alter-end-program", AlterEnd(99, EndReason.PROGRAM)),
-    ("alter-end-host-request", AlterEnd(65535, EndReason.HOST_REQUEST)),
-    ("error-reply-timeout", Error(300, ErrorCode.REPLY_TIMEOUT, 4)),
-    ("error-joint-limit", Error(12, ErrorCode.JOINT_LIMIT, 5)),
-    ("error-host-fault-negative-arg", Error(0, ErrorCode.HOST_FAULT, -32768)),
-    ("alter-data-zero", AlterData(0)),
-    ("alter-data-example", AlterData(7, 1.23, -20.48, 20.47, 0.001, -2.048, 2.047)),
-    ("alter-data-max", AlterData(255, 20.47, 20.47, 20.47, 2.047, 2.047, 2.047)),
-    ("alter-data-min", AlterData(128, -20.48, -20.48, -20.48, -2.048, -2.048, -2.048)),
-    ("alter-data-resolution", AlterData(1, 0.01, -0.01, 0.0, 0.001, -0.001, 0.0)),
-    ("location-query", LocationQuery()),
-    ("cycle-request-reserved-status-bits", CycleRequest(7, Status(0xE1))),
-    ("error-version", Error(12, ErrorCode.VERSION, 2)),
+    ("alter-end-program", protocol.AlterEnd(99, protocol.EndReason.PROGRAM)),
+    ("alter-end-host-request", protocol.AlterEnd(65535, protocol.EndReason.HOST_REQUEST)),
+    ("error-reply-timeout", protocol.Error(300, protocol.ErrorCode.REPLY_TIMEOUT, 4)),
+    ("error-joint-limit", protocol.Error(12, protocol.ErrorCode.JOINT_LIMIT, 5)),
+    ("error-host-fault-negative-arg", protocol.Error(0, protocol.ErrorCode.HOST_FAULT, -32768)),
+    ("alter-data-zero", protocol.AlterData(0)),
+    ("alter-data-example", protocol.AlterData(7, 1.23, -20.48, 20.47, 0.001, -2.048, 2.047)),
+    ("alter-data-max", protocol.AlterData(255, 20.47, 20.47, 20.47, 2.047, 2.047, 2.047)),
+    ("alter-data-min", protocol.AlterData(128, -20.48, -20.48, -20.48, -2.048, -2.048, -2.048)),
+    ("alter-data-resolution", protocol.AlterData(1, 0.01, -0.01, 0.0, 0.001, -0.001, 0.0)),
+    ("location-query", protocol.LocationQuery()),
+    ("cycle-request-reserved-status-bits", protocol.CycleRequest(7, protocol.Status(0xE1))),
+    ("error-version", protocol.Error(12, protocol.ErrorCode.VERSION, 2)),
 ]
 
 INVALID_PAYLOADS = [
@@ -112,7 +112,7 @@ INVALID_PAYLOADS = [
     ("alter-start-version-3", "01 03 60 6d 01 03 02 c8 00 f4 01 d0 07 88 13 00 00 03",
      "val2-alter/3"),
     ("location-report-o-190",
-     LocationReport(0, 0, 0, 0, 0, 0, 0, (0,) * 6).encode()[:15].hex(" ")
+     protocol.LocationReport(0, 0, 0, 0, 0, 0, 0, (0,) * 6).encode()[:15].hex(" ")
      + " 30 e6 02 00" + " 00" * 33, "LOCATION_REPORT.O = 190 deg"),
 ]  # fmt: skip
 
@@ -187,8 +187,8 @@ def _data(num: int, resp: int, payload: bytes) -> bytes:
 
 
 def frames_file() -> dict[str, Any]:
-    req = CycleRequest(5, Status.MOVING, 0, (10.0, 20.0)).encode()
-    reply = AlterData(5, dz=0.5).encode()
+    req = protocol.CycleRequest(5, protocol.Status.MOVING, 0, (10.0, 20.0)).encode()
+    reply = protocol.AlterData(5, dz=0.5).encode()
     good = _data(3, 2, req)
     bad_header = bytearray(good)
     bad_header[4] ^= 0x01

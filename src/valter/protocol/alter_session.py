@@ -30,6 +30,9 @@ from enum import Enum
 from valter.protocol.messages import AlterData, AlterStart
 from valter.protocol.timing import CONTROLLER_GUARD_S
 
+#: the names the package :mod:`valter.protocol` re-exports
+__all__ = ["AlterSession", "Cycles", "Judged", "Missed", "Verdict"]
+
 ANSWERED_KEPT = 256  # requests whose verdict is remembered (duplicates within this window)
 
 

@@ -6,6 +6,9 @@ so a block followed by its CRC checks to 0. Check value: ``crc16(b"123456789") =
 
 from __future__ import annotations
 
+#: the names the package :mod:`valter.protocol` re-exports
+__all__ = ["crc16"]
+
 
 def _table() -> tuple[int, ...]:
     rows = []

@@ -21,6 +21,9 @@ from enum import IntEnum
 
 from valter.protocol.crc import TABLE, crc16
 
+#: the names the package :mod:`valter.protocol` re-exports
+__all__ = ["ControlFrame", "ControlType", "DataFrame", "FrameError", "Framer", "NakReason"]
+
 SOH = 0x81
 ENQ = 0x05
 DLE = 0x90

@@ -40,6 +40,10 @@ from valter.protocol.wire_types import (  # the vocabulary, also importable from
     _int,
 )
 
+#: the names the package :mod:`valter.protocol` re-exports (its vocabulary: wire_types)
+__all__ = ["AlterData", "AlterEnd", "AlterStart", "CycleRequest", "Error", "LocationQuery"]
+__all__ += ["LocationReport", "Message", "decode", "encode"]
+
 _CUMULATIVE, _WORLD = int(AlterMode.CUMULATIVE), int(AlterMode.WORLD)
 
 

@@ -15,6 +15,9 @@ import math
 from collections import deque
 from dataclasses import dataclass
 
+#: the names the package :mod:`valter.protocol` re-exports
+__all__ = ["BAUD_RATES", "CYCLE_S", "DEFAULT_BAUD", "Budget", "LineModel", "budget"]
+
 BAUD_RATES = (9600, 19200, 38400)
 DEFAULT_BAUD = 19200
 BITS_PER_BYTE = 10

@@ -8,6 +8,19 @@ from __future__ import annotations
 
 from enum import IntEnum, IntFlag
 
+#: the names the package :mod:`valter.protocol` re-exports
+__all__ = [
+    "PROTOCOL_VERSION",
+    "AlterMode",
+    "EndReason",
+    "ErrorCode",
+    "FieldRangeError",
+    "MessageError",
+    "MsgType",
+    "Status",
+    "VersionError",
+]
+
 
 class MsgType(IntEnum):
     ALTER_START = 0x01  # controller -> host
