@@ -13,14 +13,8 @@ from emulator.events import ControllerError
 from emulator.motion import Space
 from emulator.offset import PathOffset
 from emulator.servo import ServoModel
-from valter.kinematics import (
-    ArmConfig,
-    JointLimitError,
-    KinematicsError,
-    Location,
-    Puma560,
-    SingularityError,
-)
+from valter.kinematics import ArmConfig, Location, Puma560
+from valter.kinematics.errors import JointLimitError, KinematicsError, SingularityError
 from valter.protocol.messages import ErrorCode
 
 Joints = tuple[float, ...]

@@ -14,29 +14,8 @@ from __future__ import annotations
 import math
 import re
 
+from emulator import statements as st
 from emulator.expressions import Expr, parse_expr
-from emulator.statements import (
-    Altoff,
-    Alton,
-    Altout,
-    Appro,
-    Assign,
-    Break,
-    Config,
-    Delay,
-    Depart,
-    ForEnd,
-    ForStart,
-    Line,
-    Move,
-    Program,
-    ProgramFile,
-    Speed,
-    Statement,
-    Target,
-    Tool,
-    TypeOut,
-)
 
 SHOWN_CHARS = 80  # of a bad statement, in an error message
 #: Longest program file read (``--program``, the terminal's LOAD), in bytes; /dev/zero,
@@ -123,11 +102,11 @@ def _name(text: str, what: str) -> str:
     return text
 
 
-def _target(text: str) -> Target:
+def _target(text: str) -> st.Target:
     text = text.strip()
     if text.startswith("#"):
-        return Target(_name(text[1:], "precision point").upper(), precision=True)
-    return Target(_name(text, "location").upper())
+        return st.Target(_name(text[1:], "precision point").upper(), precision=True)
+    return st.Target(_name(text, "location").upper())
 
 
 def _args(rest: str, count: int, keyword: str) -> list[str]:
@@ -137,7 +116,7 @@ def _args(rest: str, count: int, keyword: str) -> list[str]:
     return args
 
 
-def _parse_alton(rest: str) -> Alton:
+def _parse_alton(rest: str) -> st.Alton:
     words = rest.split()
     internal = bool(words) and words[0].upper() == "INTERNAL"
     if internal:
@@ -150,7 +129,7 @@ def _parse_alton(rest: str) -> Alton:
         raise ValueError(f"ALTON mode must be an integer 0..3, got {words[0]!r}") from None
     if not 0 <= mode <= 3:
         raise ValueError(f"ALTON mode {mode} out of range 0..3 (bit 0 CUMULATIVE, bit 1 WORLD)")
-    return Alton(mode, internal)
+    return st.Alton(mode, internal)
 
 
 def _parse_for(rest: str) -> tuple[str, Expr, Expr, Expr]:
@@ -170,7 +149,7 @@ def _parse_for(rest: str) -> tuple[str, Expr, Expr, Expr]:
     )
 
 
-def _parse_type(rest: str) -> TypeOut:
+def _parse_type(rest: str) -> st.TypeOut:
     items: list[str | Expr] = []
     for arg in _split_args(rest) if rest.strip() else []:
         if arg.startswith('"'):
@@ -179,24 +158,24 @@ def _parse_type(rest: str) -> TypeOut:
             items.append(arg[1:-1])
         else:
             items.append(parse_expr(arg))
-    return TypeOut(tuple(items))
+    return st.TypeOut(tuple(items))
 
 
-def _parse_statement(text: str) -> Statement | None:
+def _parse_statement(text: str) -> st.Statement | None:
     """Parse one statement; None for FOR/END, which the caller links up."""
     m = re.match(r"^([A-Za-z][A-Za-z0-9_.]*)\s*(.*)$", text)
     if not m:
         raise ValueError("unknown statement")
     keyword, rest = m.group(1).upper(), m.group(2)
     if rest.startswith("=") and keyword not in _RESERVED:
-        return Assign(_name(m.group(1), "variable").upper(), parse_expr(rest[1:]))
+        return st.Assign(_name(m.group(1), "variable").upper(), parse_expr(rest[1:]))
     if keyword in ("MOVE", "MOVES"):
-        return Move(_target(_args(rest, 1, keyword)[0]), keyword == "MOVES")
+        return st.Move(_target(_args(rest, 1, keyword)[0]), keyword == "MOVES")
     if keyword in ("APPRO", "APPROS"):
         target, distance = _args(rest, 2, keyword)
-        return Appro(_target(target), parse_expr(distance), keyword == "APPROS")
+        return st.Appro(_target(target), parse_expr(distance), keyword == "APPROS")
     if keyword in ("DEPART", "DEPARTS"):
-        return Depart(parse_expr(_args(rest, 1, keyword)[0]), keyword == "DEPARTS")
+        return st.Depart(parse_expr(_args(rest, 1, keyword)[0]), keyword == "DEPARTS")
     if keyword == "SPEED":
         words = rest.split()
         always = bool(words) and words[-1].upper() == "ALWAYS"
@@ -204,28 +183,28 @@ def _parse_statement(text: str) -> Statement | None:
         percent = parse_expr(value)
         if percent.constant is not None and not 0 < percent.constant <= 100:
             raise ValueError(f"SPEED {percent.constant:g} out of range (0, 100] percent")
-        return Speed(percent, always)
+        return st.Speed(percent, always)
     if keyword in ("BREAK", "ALTOFF", *CONFIG_KEYWORDS):
         if rest.strip():
             raise ValueError(f"{keyword} takes no arguments")
         if keyword == "BREAK":
-            return Break()
-        return Altoff() if keyword == "ALTOFF" else Config(keyword)
+            return st.Break()
+        return st.Altoff() if keyword == "ALTOFF" else st.Config(keyword)
     if keyword == "DELAY":
         seconds = parse_expr(_args(rest, 1, keyword)[0])
         if seconds.constant is not None and seconds.constant < 0:
             raise ValueError(f"DELAY {seconds.constant:g} s is negative")
-        return Delay(seconds)
+        return st.Delay(seconds)
     if keyword == "TOOL":
         arg = _args(rest, 1, keyword)[0]
-        return Tool(None if arg.upper() == "NULL" else _name(arg, "location").upper())
+        return st.Tool(None if arg.upper() == "NULL" else _name(arg, "location").upper())
     if keyword == "TYPE":
         return _parse_type(rest)
     if keyword == "ALTON":
         return _parse_alton(rest)
     if keyword == "ALTOUT":
         values = tuple(parse_expr(a) for a in _args(rest, 6, keyword))
-        return Altout(values)  # type: ignore[arg-type]
+        return st.Altout(values)  # type: ignore[arg-type]
     if keyword in ("FOR", "END"):
         return None
     raise ValueError(f"unknown statement {keyword} (supported: {', '.join(STATEMENTS)})")
@@ -247,17 +226,17 @@ def _parse_location(text: str, precision: bool) -> tuple[str, tuple[float, ...]]
     return name.upper(), values
 
 
-def parse_program_file(text: str, filename: str = "<program>") -> ProgramFile:
+def parse_program_file(text: str, filename: str = "<program>") -> st.ProgramFile:
     """Parse a whole program file; raises ProgramError naming file, line and statement.
 
     Names (programs, locations, variables) are case-insensitive and stored upper-case.
     """
-    programs: dict[str, Program] = {}
+    programs: dict[str, st.Program] = {}
     locations: dict[str, tuple[float, ...]] = {}
     points: dict[str, tuple[float, ...]] = {}
     section: str | None = None  # "PROGRAM" or "LOCATIONS"
     name = ""
-    lines: list[Line] = []
+    lines: list[st.Line] = []
     open_fors: list[tuple[int, int, str]] = []  # (index, line number, text)
     start_line = 0
 
@@ -284,7 +263,7 @@ def parse_program_file(text: str, filename: str = "<program>") -> ProgramFile:
                     if open_fors:
                         _, for_line, for_text = open_fors[-1]
                         raise ProgramError(filename, for_line, for_text, "FOR without END")
-                    programs[name] = Program(name, tuple(lines))
+                    programs[name] = st.Program(name, tuple(lines))
                 section = None
             elif upper.startswith("."):
                 raise ValueError(f"unexpected {stripped.split()[0]} inside .{section}")
@@ -298,7 +277,7 @@ def parse_program_file(text: str, filename: str = "<program>") -> ProgramFile:
                 statement = _parse_statement(stripped)
                 if statement is None:
                     statement = _link_loop(stripped, upper, lines, open_fors, number)
-                lines.append(Line(statement, filename, number, stripped))
+                lines.append(st.Line(statement, filename, number, stripped))
         except ValueError as exc:
             if isinstance(exc, ProgramError):
                 raise
@@ -307,25 +286,25 @@ def parse_program_file(text: str, filename: str = "<program>") -> ProgramFile:
         raise ProgramError(
             filename, start_line, f".{section}", f".{section} without .END at end of file"
         )
-    return ProgramFile(programs, locations, points)
+    return st.ProgramFile(programs, locations, points)
 
 
 def _link_loop(
-    text: str, upper: str, lines: list[Line], open_fors: list[tuple[int, int, str]], number: int
-) -> Statement:
+    text: str, upper: str, lines: list[st.Line], open_fors: list[tuple[int, int, str]], number: int
+) -> st.Statement:
     """Compile FOR/END: patch the ForStart with the index of its ForEnd."""
     if upper.split()[0] == "FOR":
         var, start, stop, step = _parse_for(text[3:].strip())
         open_fors.append((len(lines), number, text))
-        return ForStart(var, start, stop, step, end=-1)
+        return st.ForStart(var, start, stop, step, end=-1)
     if upper != "END":
         raise ValueError("END takes no arguments")
     if not open_fors:
         raise ValueError("END without FOR")
     index, _, _ = open_fors.pop()
     head = lines[index]
-    assert isinstance(head.statement, ForStart)
+    assert isinstance(head.statement, st.ForStart)
     s = head.statement
-    linked = ForStart(s.var, s.start, s.stop, s.step, end=len(lines))
-    lines[index] = Line(linked, head.filename, head.number, head.text)
-    return ForEnd(start=index)
+    linked = st.ForStart(s.var, s.start, s.stop, s.step, end=len(lines))
+    lines[index] = st.Line(linked, head.filename, head.number, head.text)
+    return st.ForEnd(start=index)

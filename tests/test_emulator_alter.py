@@ -6,14 +6,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from emulator.controller import (
-    AlterEnded,
-    AlterStarted,
-    Controller,
-    ControllerError,
-    CycleResult,
-    ProgramEnded,
-)
+from emulator.controller import Controller
+from emulator.events import AlterEnded, AlterStarted, ControllerError, CycleResult, ProgramEnded
 from emulator.offset import MISSING, AlterIncrement, rotation_from_vector
 from valter.kinematics import Location, Puma560
 from valter.protocol.messages import AlterMode, EndReason, ErrorCode, Status
