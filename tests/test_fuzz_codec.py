@@ -34,7 +34,6 @@ from valter.protocol.ddcmp import (
     stack,
     strt,
 )
-from valter.protocol.link import Link
 
 FUZZ = os.environ.get("VALTER_FUZZ") == "1"
 EXAMPLES = 50_000 if FUZZ else 800
@@ -123,7 +122,7 @@ def test_mutated_streams_never_raise(frame_list, data) -> None:
         elif stream:
             stream[i:i] = stream[i : i + data.draw(st.integers(1, 10))]
     decode_all(bytes(stream), [])
-    link = Link()
+    link = protocol.Link()
     link.start(0.0)
     link.receive(bytes(stream), 0.1)
     link.tick(5.0)
@@ -188,7 +187,7 @@ def test_mutation_fuzz_one_million_inputs() -> None:
         for n in range(256)
     ] + [ack(3).encode(), nak(4, 2).encode(), rep(9).encode(), strt().encode(), stack().encode()]
     framer = Framer()
-    link = Link()
+    link = protocol.Link()
     link.start(0.0)
     inputs = 0
     intact: Counter[bytes] = Counter()

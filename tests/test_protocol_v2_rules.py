@@ -14,7 +14,6 @@ from valter import protocol
 from valter.kinematics.rigid import IDENTITY
 from valter.protocol.crc import crc16
 from valter.protocol.ddcmp import DLE, DataFrame
-from valter.protocol.messages import PROTOCOL_VERSION
 
 
 def linked() -> tuple[protocol.Link, protocol.Link]:
@@ -125,7 +124,7 @@ def test_controller_ends_alter_on_error_version() -> None:  # VER-4, SES-6
     wire.cycle()
     tail = wire.received[-3:]
     assert isinstance(tail[0], protocol.Error) and tail[0].code is protocol.ErrorCode.VERSION
-    assert tail[0].arg == PROTOCOL_VERSION
+    assert tail[0].arg == protocol.PROTOCOL_VERSION
     assert isinstance(tail[1], protocol.AlterEnd) and tail[1].reason is protocol.EndReason.ERROR
     assert isinstance(tail[2], protocol.LocationReport)
     message = next(e for e in wire.session.events if e["event"] == "error")["message"]
@@ -185,7 +184,7 @@ def test_host_refuses_a_v1_alter_start_and_answers_no_request() -> None:  # VER-
     assert notice.kind is NoticeKind.VERSION
     assert "val2-alter/1" in notice.detail and "val2-alter/2" in notice.detail
     sent = from_host(controller, host)
-    assert sent == [protocol.Error(7, protocol.ErrorCode.VERSION, PROTOCOL_VERSION)]
+    assert sent == [protocol.Error(7, protocol.ErrorCode.VERSION, protocol.PROTOCOL_VERSION)]
     deliver(controller, host, protocol.CycleRequest(7).encode())
     assert host.alter is None and host.counters["requests_without_alter"] == 1
 
