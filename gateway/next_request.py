@@ -2,15 +2,20 @@
 clear of it.
 
 In wall clock the controller's requests come on its cycle grid: the next one's last byte
-is due one cycle after the last one was read. The sample tick (gateway.loop) polls and
-checks no samples from :data:`QUIET_BEFORE_REQUEST_NS` before that until
+is due one cycle after the last one's, and the earliest reads show the grid best (a read
+is late by the controller's, the line's or this host's delay, never early). So a read
+later than its due time does not move the grid (by more than
+:data:`DRIFT_PER_CYCLE_NS`, so that a controller clock slower than the host's is followed),
+an earlier one moves it at once, and one over half a cycle away from it starts it anew
+(a pause, a burst of requests read together). The sample tick (gateway.sample_feed) polls
+and checks no samples from :data:`QUIET_BEFORE_REQUEST_NS` before that until
 :data:`QUIET_AFTER_DUE_NS` after: a check it started then would still run when the
 request's last byte came (in the ten-minute controller-view run of docs/benchmarks.md 217
 responses over 1 ms had waited behind the tick's sample check). The window's start is the
 cut-off (:meth:`NextRequest.cutoff_ns`): the samples are polled and checked once more
 then, and the request is answered with the latest of them; the slack checks the rest after
-the reply. The window is wide because the prediction starts from when the last request was
-read, which may itself have been late.
+the reply. The window is wide because the grid is only estimated (from reads that are all
+late by something) and a controller's requests jitter on it.
 """
 
 from __future__ import annotations
@@ -18,6 +23,8 @@ from __future__ import annotations
 #: the quiet window around the next request's due time (monotonic ns before and after)
 QUIET_BEFORE_REQUEST_NS = 2_500_000
 QUIET_AFTER_DUE_NS = 1_000_000
+#: how much later a read may move the grid per cycle (ns): 20 us in 28 ms, 700 ppm
+DRIFT_PER_CYCLE_NS = 20_000
 
 
 class NextRequest:
@@ -30,8 +37,12 @@ class NextRequest:
 
     def replied(self, read_ns: int, cycle_us: int) -> None:
         """A request read at ``read_ns`` was answered; the session's cycle is ``cycle_us``."""
-        if self.wall_clock:
-            self.due_ns = read_ns + cycle_us * 1000
+        if not self.wall_clock:
+            return
+        period, due = cycle_us * 1000, self.due_ns
+        if due and abs(read_ns - due) < period // 2:
+            read_ns = min(read_ns, due + DRIFT_PER_CYCLE_NS)
+        self.due_ns = read_ns + period
 
     def reset(self) -> None:
         """No session: nothing is due."""
