@@ -21,7 +21,7 @@ import sys
 from collections.abc import Sequence
 
 from emulator.options import EmulatorOptions
-from valter.argv import add_field, join_negative_vectors
+from valter.argv import OneLineParser, add_field, join_negative_vectors
 from valter.bus.config import add_zenoh_arguments
 from valter.entry import EXIT_FAILURE, entry_point
 from valter.protocol.timing import BAUD_RATES, DEFAULT_BAUD
@@ -59,7 +59,7 @@ usage (a bad flag value, a program that does not parse, a --pty-link path that e
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = OneLineParser(
         prog="valter-emulator",
         description=DESCRIPTION,
         epilog=EPILOG,

@@ -14,7 +14,7 @@ import logging
 import sys
 
 from gateway.config import ConfigError, add_arguments, config_from_args
-from valter.argv import check_output_file, join_negative_vectors
+from valter.argv import OneLineParser, check_output_file, join_negative_vectors
 from valter.entry import entry_point
 
 EPILOG = """\
@@ -34,7 +34,7 @@ failure or, with --replay, a reply that differs; 2 bad usage or configuration.
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = OneLineParser(
         prog="valter-gateway",
         description="Answer every VAL-II ALTER cycle on PORT with corrections from the "
         "Zenoh sensor streams, through the paper's command generator; record to MCAP.",

@@ -28,7 +28,7 @@ def test_malformed_port_url_is_a_usage_error(url: str) -> None:
     run = _gateway(url, "--duration-s", "5")
     assert run.returncode == 2
     assert "Traceback" not in run.stderr
-    last = run.stderr.strip().splitlines()[-1]  # argparse: the usage, then one error line
+    last = run.stderr.strip().splitlines()[-1]  # the one error line (valter.argv.OneLineParser)
     assert "--port" in last and url in last and "socket://HOST:PORT" in last
 
 

@@ -6,7 +6,8 @@ sets, and its ``--help`` says what is allowed; :func:`add_record_flags` does it 
 field of a :class:`~valter.schema.Record`; :func:`join_negative_vectors` lets a vector
 with a negative first component follow its flag; :func:`read_text_file` reads a file named
 on a command line, bounded, and :func:`parse_text` parses what it read;
-:func:`check_output_file` tells before any work whether a file named by a flag can be written.
+:func:`check_output_file` tells before any work whether a file named by a flag can be written;
+:class:`OneLineParser` is the ArgumentParser of every command, whose usage errors are one line.
 """
 
 from __future__ import annotations
@@ -17,7 +18,7 @@ import os
 import re
 from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import Any, TypeVar
+from typing import Any, NoReturn, TypeVar
 
 from valter.schema import Bool, Enum, FieldPlan, Kind, List, fields_of
 
@@ -26,7 +27,25 @@ MAX_FILE_BYTES = 1_048_576
 
 T = TypeVar("T")
 
+#: what a ``type=int`` or ``type=float`` option allows, for argparse's "invalid ... value"
+_PLAIN_TYPES = {"int": "an integer", "float": "a number"}
+_PLAIN_TYPE = re.compile(r"invalid (int|float) value: .*\Z", re.S)
 _NEGATIVE_VECTOR = re.compile(r"^-[0-9.][0-9.eE+-]*(,[0-9.eE+-]*)+$")
+
+
+class OneLineParser(argparse.ArgumentParser):
+    """An :class:`argparse.ArgumentParser` whose usage error is the one line
+    ``PROG: error: MESSAGE`` on stderr (the message names the flag, the bad value and,
+    for a :func:`field_type`, what is allowed), exit 2. argparse prints the whole usage
+    block before it, which buries the line under the option list; ``--help`` still shows
+    the usage. argparse's "invalid int value: 'x'" gains what is allowed. Its sub-command
+    parsers are of this class too (argparse's default)."""
+
+    def error(self, message: str) -> NoReturn:
+        plain = _PLAIN_TYPE.search(message)
+        if plain:
+            message += f"; allowed: {_PLAIN_TYPES[plain[1]]}"
+        self.exit(2, f"{self.prog}: error: {message}\n")
 
 
 def join_negative_vectors(argv: Sequence[str]) -> list[str]:

@@ -37,7 +37,9 @@ COMMANDS: tuple[str, ...] = (
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    from valter.argv import OneLineParser
+
+    parser = OneLineParser(
         prog="valter",
         description="Tools of the valter VAL-II ALTER gateway.",
         epilog="Exit codes: 0 success, 1 problem found (see the message), 2 bad usage.",

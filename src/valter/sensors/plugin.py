@@ -25,6 +25,7 @@ from typing import ClassVar
 
 import numpy as np
 
+from valter.argv import OneLineParser
 from valter.bus.codec import Payload
 from valter.bus.config import add_zenoh_arguments
 from valter.bus.payloads import Truth
@@ -65,7 +66,7 @@ class SensorPlugin(ABC):
     @classmethod
     def build_parser(cls, prog: str | None = None) -> argparse.ArgumentParser:
         """The plugin's command line: common options plus :meth:`add_arguments`."""
-        parser = argparse.ArgumentParser(
+        parser = OneLineParser(
             prog=prog or f"valter-sensor-{cls.kind}",
             description=cls.description,
             epilog="Exit codes: 0 stopped by SIGINT/SIGTERM, 1 runtime failure, 2 bad usage.",
