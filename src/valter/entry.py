@@ -12,7 +12,9 @@ Every command of the project (``valter``, ``valter-gateway``, ``valter-emulator`
   "Exception ignored" message at interpreter exit.
 
 Long-running processes that must shut down cleanly when their output goes away catch
-:class:`OutputError` where they write (it is an :class:`OSError`).
+:class:`OutputError` where they write (it is an :class:`OSError`). A command whose work is
+files it wrote prints its report of them inside :func:`report_of_done_work`: stdout going
+away then (``| head -c0``) does not turn the work done into a failure.
 """
 
 from __future__ import annotations
@@ -23,7 +25,8 @@ import os
 import signal
 import sys
 import threading
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from typing import Any, TextIO
 
 EXIT_OK, EXIT_FAILURE, EXIT_USAGE = 0, 1, 2
@@ -121,6 +124,22 @@ def entry_point(prog: str) -> Callable[[Callable[..., int]], Callable[..., int]]
         return run
 
     return decorate
+
+
+@contextmanager
+def report_of_done_work(prog: str) -> Iterator[None]:
+    """Around the printing of what a command wrote, once all of it is written: stdout
+    failing there leaves the exit code as the work made it. With no reader (a pipe whose
+    reader has gone, a closed descriptor) the report is dropped in silence, as nobody
+    asked for it; lost otherwise (a full disk), one line on stderr says so. Either way the
+    rest of the report goes to /dev/null (:func:`park_stdout`)."""
+    try:
+        yield
+        sys.stdout.flush()
+    except OutputError as exc:
+        park_stdout()
+        if exc.errno not in (errno.EPIPE, errno.EBADF):
+            print(f"{prog}: done, but its report is lost: {exc.strerror}", file=sys.stderr)
 
 
 def stop_on_signals() -> threading.Event:

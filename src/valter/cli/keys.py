@@ -14,7 +14,8 @@ With --arm ROBOT (repeatable) it writes instead the key store of several arms be
 ``valter router --keystore DIR``: one CA, per process a certificate whose common name is
 ROBOT.ROLE and a client config for the router (docs/deployment.md).
 
-Exit codes: 0 written (``--json``: one JSON object naming the files), 1 cannot write,
+Exit codes: 0 written (``--json``: one JSON object naming the files; also when stdout
+fails once the store is written: :func:`valter.entry.report_of_done_work`), 1 cannot write,
 2 bad usage (including DIR already holding a key store without --force).
 """
 
@@ -24,7 +25,14 @@ import argparse
 import json
 import sys
 
-EPILOG = "Exit codes: 0 written, 1 cannot write, 2 bad usage (DIR holds keys and no --force)."
+from valter.entry import report_of_done_work
+
+PROG = "valter keys init"
+EPILOG = (
+    "Exit codes: 0 written (also when stdout has gone by then: its report is only what was "
+    "written), 1 cannot write, 2 bad usage (DIR holds keys and no --force)."
+)
+KEEP = "keep ca/ca-key.pem offline; copy each role's folder to the host that runs it"
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -87,7 +95,7 @@ def run_init(args: argparse.Namespace) -> int:
     from valter.security.keystore import init_keystore
 
     if not 1 <= args.days <= 3650:
-        print(f"valter keys init: --days {args.days}; allowed: 1..3650", file=sys.stderr)
+        print(f"{PROG}: --days {args.days}; allowed: 1..3650", file=sys.stderr)
         return 2
     if args.arm:
         return _init_router(args)
@@ -95,13 +103,16 @@ def run_init(args: argparse.Namespace) -> int:
     if isinstance(deployment, int):
         return deployment
     roles = {u: str(deployment.role_dir(u)) for u in deployment.users}
-    if args.json:
-        print(json.dumps({"dir": str(deployment.root), "robot": deployment.robot, "roles": roles}))
-    else:
-        print(f"wrote the key store of robot {deployment.robot!r} into {deployment.root}/:")
-        for user, folder in roles.items():
-            print(f"  {user:<32} {folder}/zenoh.json5")
-        print("keep ca/ca-key.pem offline; copy each role's folder to the host that runs it")
+    with report_of_done_work(PROG):
+        if args.json:
+            print(
+                json.dumps({"dir": str(deployment.root), "robot": deployment.robot, "roles": roles})
+            )
+        else:
+            print(f"wrote the key store of robot {deployment.robot!r} into {deployment.root}/:")
+            for user, folder in roles.items():
+                print(f"  {user:<32} {folder}/zenoh.json5")
+            print(KEEP)
     return 0
 
 
@@ -117,7 +128,7 @@ def _made(make, args: argparse.Namespace, who, **extra):
             args.dir, who, sensors, hosts=args.host, days=args.days, force=args.force, **extra
         )
     except KeystoreError as exc:
-        print(f"valter keys init: {exc}", file=sys.stderr)
+        print(f"{PROG}: {exc}", file=sys.stderr)
         return 2 if exc.usage else 1
 
 
@@ -128,16 +139,16 @@ def _init_router(args: argparse.Namespace) -> int:
     if isinstance(deployment, int):
         return deployment
     roles = {u: str(deployment.role_dir(u)) for u in [ROUTER, *deployment.users()]}
-    if args.json:
-        print(
-            json.dumps({"dir": str(deployment.root), "arms": list(deployment.arms), "roles": roles})
-        )
-    else:
-        arms = ", ".join(deployment.arms)
-        print(f"wrote the router key store of arms {arms} into {deployment.root}/:")
-        print(f"  valter router --keystore {deployment.root}")
-        for user, folder in roles.items():
-            if user != ROUTER:
-                print(f"  {user:<40} --zenoh-config {folder}/zenoh.json5")
-        print("keep ca/ca-key.pem offline; copy each role's folder to the host that runs it")
+    with report_of_done_work(PROG):
+        if args.json:
+            arms = list(deployment.arms)
+            print(json.dumps({"dir": str(deployment.root), "arms": arms, "roles": roles}))
+        else:
+            arms = ", ".join(deployment.arms)
+            print(f"wrote the router key store of arms {arms} into {deployment.root}/:")
+            print(f"  valter router --keystore {deployment.root}")
+            for user, folder in roles.items():
+                if user != ROUTER:
+                    print(f"  {user:<40} --zenoh-config {folder}/zenoh.json5")
+            print(KEEP)
     return 0
