@@ -216,3 +216,25 @@ def test_a_key_file_nested_too_deeply_is_refused_naming_it(tmp_path: Path, name,
     (tmp_path / name).write_text("[" * 50_000)
     with pytest.raises(KeystoreError, match=name):
         load(tmp_path)
+
+
+@pytest.mark.parametrize(("stdout", "said"), [("gone", ""), ("closed", ""), ("full", "lost")])
+def test_keys_init_into_a_stdout_that_has_gone_is_still_written_and_exit_0(
+    stdout: str, said: str, tmp_path: Path
+):
+    """``valter keys init DIR | head -c0``: the key store is the work and is written whole
+    before the report of it is printed, so stdout failing then is no failure (docs/
+    security.md: exit 0). No reader: nothing on stderr; a full disk: one line that the
+    report is lost."""
+    from tests.test_cli_bad_input import VALTER, Row, run_row
+
+    done = run_row(Row((*VALTER, "keys", "init", "{tmp}/keys", "--json"), 0, stdout), tmp_path)
+    assert done.returncode == 0, done.stderr
+    assert done.stderr == (
+        ""
+        if not said
+        else "valter keys init: done, but its report is lost: "
+        "cannot write to stdout: No space left on device\n"
+    )
+    store = Deployment.load(tmp_path / "keys")
+    assert all(store.zenoh_config(user).is_file() for user in store.users)
