@@ -39,6 +39,7 @@ FIRST_CYCLES = (0, None, 250, 65530, None)  # None: continue from the previous s
 
 class ControllerRole(ControllerVerdicts, ControllerProbes, Suite):
     role = "host"
+    startup_s = 10.0
 
     def __init__(self, *args, cycles: int = 56, cycle_s: float = 0.028, **kw) -> None:
         super().__init__(*args, **kw)
@@ -54,23 +55,10 @@ class ControllerRole(ControllerVerdicts, ControllerProbes, Suite):
         self.outside: list[Received] = []
         self.on_message = self._on_message
         self.next_cycle = 0
-        self.dups_before_probes = 0  # out-of-sequence messages seen in the clean sessions
-        self.not_reached = "the run never reached it"  # the reason of each NOT-RUN check
 
-    # --- the run -------------------------------------------------------------------------
-
-    def run(self) -> None:
-        with self.stalls:
-            try:
-                self._run()
-            finally:
-                self.check_rate()
-                self.fill_not_run(self.not_reached)
+    # --- the run (after the link's start-up: Suite.run) ----------------------------------
 
     def _run(self) -> None:
-        if not self.startup(10.0):
-            self.not_reached = "the link never started (LNK-3)" + self.rate_hint()
-            return
         self.run_for(0.2)
         for i, first in enumerate(FIRST_CYCLES):
             self._session(i, first, self.cycles)

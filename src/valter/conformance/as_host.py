@@ -50,6 +50,7 @@ class HostRole(SessionVerdicts, ProbeVerdicts, IdleLinkChecks, Suite):
             rate = budget(self.line.baud)
             self.peer.ack_delay, self.peer.rep_timeout = rate.ack_delay_s, rate.rep_timeout_s
         self.last = last
+        self.not_applicable = ("timeout",) if last == "version" else ("version_end",)
         self.start_wait_s = start_wait_s
         self.gap_s = gap_s
         self.sessions: list[Session] = []
@@ -59,25 +60,11 @@ class HostRole(SessionVerdicts, ProbeVerdicts, IdleLinkChecks, Suite):
         self.problems: dict[str, list[str]] = defaultdict(list)
         self.excused: dict[str, list[str]] = defaultdict(list)  # problems this machine caused
         self.stop_reason = ""  # why the program stopped early, when the suite knows
-        self.dups_before_probes = 0  # out-of-sequence messages seen before any probe
         self.versions: list[int] = []  # the version of each ALTER_START (17 bytes: 1)
-        self.not_reached = "the run never reached it"  # the reason of each NOT-RUN check
 
-    # --- the run -------------------------------------------------------------------------
-
-    def run(self) -> None:
-        with self.stalls:
-            try:
-                self._run()
-            finally:
-                self.check_rate()
-                skip = ("timeout",) if self.last == "version" else ("version_end",)
-                self.fill_not_run(self.not_reached, skip)
+    # --- the run (after the link's start-up: Suite.run) ----------------------------------
 
     def _run(self) -> None:
-        if not self.startup(5.0):
-            self.not_reached = "the link never started (LNK-3)" + self.rate_hint()
-            return
         self._sessions()
         self.dups_before_probes = len(self.peer.log.duplicates)
         self._judge_reps()

@@ -35,9 +35,12 @@ class Received:
 
 
 class Suite:
-    """Base of the two roles. ``areas``: the areas whose checks run and count."""
+    """Base of the two roles (``areas``: those whose checks run and count); a role writes
+    :meth:`_run`, what follows the link's start-up."""
 
     role = ""
+    #: how long the device under test has to start the link (s)
+    startup_s = 5.0
 
     def __init__(
         self,
@@ -58,6 +61,27 @@ class Suite:
         self.inbox: list[Received] = []  # every message, in order
         self.controls: list[Rx] = []  # every control frame and framing error, in order
         self.on_message: Callable[[Received], None] | None = None
+        self.dups_before_probes = 0  # out-of-sequence messages seen before any probe
+        self.not_reached = "the run never reached it"  # the reason of each NOT-RUN check
+        self.not_applicable: tuple[str, ...] = ()  # checks left out by design, not NOT-RUN
+
+    # --- the run -------------------------------------------------------------------------
+
+    def run(self) -> None:
+        """Start the link and run :meth:`_run` under the stall monitor; however it ends,
+        judge the line's rate and list each check not reached as NOT-RUN."""
+        with self.stalls:
+            try:
+                if self.startup(self.startup_s):
+                    self._run()
+                else:
+                    self.not_reached = "the link never started (LNK-3)" + self.rate_hint()
+            finally:
+                self.check_rate()
+                self.fill_not_run(self.not_reached, self.not_applicable)
+
+    def _run(self) -> None:
+        raise NotImplementedError
 
     # --- checks --------------------------------------------------------------------------
 
@@ -138,9 +162,8 @@ class Suite:
 
     def notes(self) -> list[str]:
         """What may explain the verdicts, for the end of the report: a device on this
-        machine (a pty) failing timing checks, whose
-        own lateness on a loaded machine the suite cannot see (protocols/conformance.md
-        section 1: give it real-time priority too)."""
+        machine (a pty) failing timing checks, whose own lateness on a loaded machine the
+        suite cannot see (protocols/conformance.md section 1: give it real-time priority)."""
         out = []
         timing = [r.rule for r in self.report.failures() if r.area == "timing"]
         if timing and str(self.line.path).startswith("/dev/pts/"):
@@ -151,8 +174,7 @@ class Suite:
                 f"late, which the suite cannot tell from a slow device (its own stall monitor "
                 f"saw {stalls.count} pauses, worst {1e3 * stalls.worst_s:.1f} ms); run the "
                 "device with real-time priority too (--realtime-priority of valter-emulator or "
-                "valter-gateway) or "
-                "on a quiet machine"
+                "valter-gateway) or on a quiet machine"
             )
         return out
 
