@@ -15,10 +15,10 @@ import warnings
 
 import pytest
 
+from tests.conformance_controller import controller_running
 from tests.scheduling import realtime
 from valter.conformance.program import PROGRAM
 
-EMULATOR = [sys.executable, "-m", "emulator.cli"]
 VALTER = [sys.executable, "-m", "valter.cli"]
 
 
@@ -28,29 +28,7 @@ def run_against_emulator(
     """The suite's JSON result and the emulator's own summary (its lateness figures)."""
     program = tmp_path / "conform.v2"
     program.write_text(PROGRAM)
-    emulator = subprocess.Popen(
-        [
-            *EMULATOR,
-            "--pty",
-            "--no-truth",
-            "--clock",
-            "wall",
-            "--baud",
-            str(baud),
-            "--program",
-            str(program),
-            "--execute",
-            "conform",
-            "--json-events",
-            *realtime(51),  # the controller: the most punctual clock of the run
-            *faults,
-        ],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.DEVNULL,
-        text=True,
-    )
-    try:
-        serial = json.loads(emulator.stdout.readline())["serial"]
+    with controller_running(program, baud, *faults) as (serial, summary):
         done = subprocess.run(  # the suite as a vendor runs it
             [
                 *VALTER,
@@ -70,14 +48,6 @@ def run_against_emulator(
             text=True,
             timeout=240,
         )
-    finally:
-        emulator.terminate()
-        events = [
-            json.loads(x)
-            for x in emulator.communicate(timeout=20)[0].splitlines()
-            if x.startswith("{")
-        ]
-    summary = next((e for e in events if e.get("event") == "summary"), {})
     assert done.returncode in (0, 1, 3), done.stderr[-2000:]
     result = json.loads(done.stdout)
     assert result["exit_code"] == done.returncode

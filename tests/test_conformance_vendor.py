@@ -4,7 +4,6 @@ vendor's controller), run the suite with --junit, read the exit code and the JUn
 
 from __future__ import annotations
 
-import json
 import signal
 import subprocess
 import sys
@@ -12,11 +11,11 @@ import time
 from pathlib import Path
 from xml.etree import ElementTree as ET
 
+from tests.conformance_controller import controller_running
 from tests.scheduling import realtime
 from valter.conformance.rules import checks_of
 
 VALTER = [sys.executable, "-m", "valter.cli"]
-EMULATOR = [sys.executable, "-m", "emulator.cli"]
 ROOT = Path(__file__).resolve().parent.parent
 
 
@@ -32,29 +31,7 @@ def vendor_run(
         [*VALTER, "conformance", "--print-program"], capture_output=True, text=True, check=True
     )
     program.write_text(printed.stdout)
-    controller = subprocess.Popen(
-        [
-            *EMULATOR,
-            "--pty",
-            "--clock",
-            "wall",
-            "--no-truth",
-            "--baud",
-            "38400",
-            "--program",
-            str(program),
-            "--execute",
-            "conform",
-            *realtime(51),  # section 1: a device on the same PC gets real-time priority too
-            "--json-events",  # (for its summary: how late it started its cycles)
-            *emulator_flags,
-        ],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.DEVNULL,
-        text=True,
-    )
-    try:
-        port = json.loads(controller.stdout.readline())["serial"]  # "its first stdout line"
+    with controller_running(program, 38400, *emulator_flags) as (port, summary):
         junit = tmp_path / "conf.xml"
         suite = subprocess.Popen(
             [
@@ -80,14 +57,6 @@ def vendor_run(
             time.sleep(pause_s)
             suite.send_signal(signal.SIGCONT)
         out, _ = suite.communicate(timeout=240)
-    finally:
-        controller.terminate()
-        events = [
-            json.loads(x)
-            for x in controller.communicate(timeout=20)[0].splitlines()
-            if x.startswith("{")
-        ]
-    summary = next((e for e in events if e.get("event") == "summary"), {})
     late_ms = summary.get("lateness", {}).get("max_ms", 0.0)
     return suite.returncode, ET.parse(junit).getroot(), out, late_ms
 
