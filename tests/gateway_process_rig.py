@@ -10,6 +10,7 @@ import os
 import pty
 import select
 import signal
+import socket
 import subprocess
 import sys
 import time
@@ -43,7 +44,9 @@ REPORT, Q = program_pose(5)
 
 
 class Controller:
-    """The controller end of the line: a pty master driven by the shared Link."""
+    """The controller end of the line: a pty master driven by the shared Link (its link
+    at ``link_path``, the port the gateway opens); :class:`SocketController` is the same
+    on a TCP connection."""
 
     def __init__(self, link_path: Path) -> None:
         self.link_path = link_path
@@ -65,15 +68,26 @@ class Controller:
         os.close(self.master)
         os.close(self.slave_fd)
 
+    def _read(self, timeout: float) -> bytes | None:
+        """What the gateway sent within ``timeout`` s (b"": nothing), None if the line is
+        gone (the gateway closed the pty)."""
+        r, _, _ = select.select([self.master], [], [], timeout)
+        try:
+            return os.read(self.master, 4096) if r else b""
+        except OSError:
+            return None
+
+    def _put(self, wire: bytes) -> None:
+        os.write(self.master, wire)
+
     def pump(self, timeout: float = 0.02, corrupt: bool = False) -> list:
         events: list = []
         self._write(corrupt)
-        r, _, _ = select.select([self.master], [], [], timeout)
-        if r:
-            try:
-                events += self.link.receive(os.read(self.master, 4096), time.monotonic())
-            except OSError:
-                return events
+        data = self._read(timeout)
+        if data is None:
+            return events
+        if data:
+            events += self.link.receive(data, time.monotonic())
         events += self.link.tick(time.monotonic())
         self._write(False)
         return events
@@ -83,14 +97,14 @@ class Controller:
         if wire:
             if corrupt:
                 wire = wire[:-1] + bytes([wire[-1] ^ 0xFF])
-            os.write(self.master, wire)
+            self._put(wire)
 
-    def wait_up(self, timeout: float = 20.0) -> None:
+    def wait_up(self, timeout: float = 20.0, over: str = "") -> None:
         end = time.monotonic() + timeout
         while time.monotonic() < end:
             if any(isinstance(e, LinkUp) for e in self.pump(0.05)):
                 return
-        raise AssertionError("the gateway never brought the link up")
+        raise AssertionError(f"the gateway never brought the link up{over}")
 
     def send(self, message, corrupt: bool = False) -> None:
         self.link.send(message.encode(), time.monotonic())
@@ -125,6 +139,28 @@ class Controller:
         while time.monotonic() < end:
             out += [decode(e.payload) for e in self.pump(0.01) if isinstance(e, MessageReceived)]
         return out
+
+
+class SocketController(Controller):
+    """:class:`Controller` on ``conn``, a TCP connection to the gateway (a terminal
+    server's line), its Link repeating after ``rep_timeout`` s."""
+
+    def __init__(self, conn: socket.socket, rep_timeout: float) -> None:
+        self.conn = conn
+        self.link = Link(rep_timeout=rep_timeout)
+        self.link.start(time.monotonic())
+        self.inbox = []
+
+    def _read(self, timeout: float) -> bytes:
+        r, _, _ = select.select([self.conn], [], [], timeout)
+        if not r:
+            return b""
+        data = self.conn.recv(4096)
+        assert data, "the gateway closed the connection"
+        return data
+
+    def _put(self, wire: bytes) -> None:
+        self.conn.sendall(wire)
 
 
 class Sensor:

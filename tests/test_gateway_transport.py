@@ -7,68 +7,24 @@ from __future__ import annotations
 
 import contextlib
 import json
-import select
 import signal
 import socket
 import subprocess
 import sys
-import time
 
+from tests.gateway_process_rig import SocketController
 from tests.processes import running
 from valter.bus import free_port
-from valter.protocol import (
-    AlterData,
-    AlterMode,
-    AlterStart,
-    CycleRequest,
-    Link,
-    LinkUp,
-    LocationReport,
-    MessageReceived,
-    decode,
-)
-
-
-def _pump(conn: socket.socket, link: Link, timeout: float = 0.02) -> list:
-    wire = link.data_to_send()
-    if wire:
-        conn.sendall(wire)
-    events: list = []
-    r, _, _ = select.select([conn], [], [], timeout)
-    if r:
-        data = conn.recv(4096)
-        assert data, "the gateway closed the connection"
-        events += link.receive(data, time.monotonic())
-    events += link.tick(time.monotonic())
-    wire = link.data_to_send()
-    if wire:
-        conn.sendall(wire)
-    return events
+from valter.protocol import AlterMode
 
 
 def _ten_cycles(conn: socket.socket, rep_timeout: float, what: str) -> list[int]:
     """Bring the link up over ``conn`` as the controller, start ALTER and send ten
     requests; the cycles the gateway's ALTER_DATA echoed, in order."""
-    link = Link(rep_timeout=rep_timeout)
-    link.start(time.monotonic())
-    end = time.monotonic() + 20
-    while not any(isinstance(e, LinkUp) for e in _pump(conn, link, 0.05)):
-        assert time.monotonic() < end, f"no link start-up over {what}"
-    now = time.monotonic()
-    link.send(AlterStart(AlterMode.CUMULATIVE).encode(), now)
-    joints = (0.0, 45.0, -180.0, 0.0, 45.0, 0.0)
-    link.send(LocationReport(0, 500, 0, 300, 0, 90, 0, joints).encode(), now)
-    echoes: list[int] = []
-    for cycle in range(1, 11):
-        link.send(CycleRequest(cycle, joints=joints[:2]).encode(), time.monotonic())
-        end = time.monotonic() + 2
-        while len(echoes) < cycle and time.monotonic() < end:
-            for e in _pump(conn, link, 0.01):
-                if isinstance(e, MessageReceived):
-                    msg = decode(e.payload)
-                    if isinstance(msg, AlterData):
-                        echoes.append(msg.cycle)
-    return echoes
+    controller = SocketController(conn, rep_timeout)
+    controller.wait_up(over=f" over {what}")
+    controller.start_alter(AlterMode.CUMULATIVE)
+    return [controller.request(cycle).cycle for cycle in range(1, 11)]
 
 
 @contextlib.contextmanager
