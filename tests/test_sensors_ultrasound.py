@@ -263,3 +263,16 @@ def test_bad_options_exit_2_with_the_value(argv: list[str], needle: str, capsys)
         UltrasoundProbe.main(argv)
     assert info.value.code == 2
     assert needle in capsys.readouterr().err
+
+
+def test_ascan_options_set_the_ascan_model_and_default_to_its_values():
+    """``--ascan --ascan-noise A --spot MM`` (valter-sensor-ultrasound --help) give the
+    probe an A-scan of that noise and spot; without --ascan there is none."""
+    from valter.sensors.probe_options import probe_model_from_args
+
+    def model(*argv: str) -> ProbeModel:
+        return probe_model_from_args(UltrasoundProbe.build_parser().parse_args(argv))
+
+    assert model("--ascan", "--ascan-noise", "0.03").ascan == AScanModel(noise=0.03)
+    assert model("--ascan", "--spot", "0.7").ascan == AScanModel(spot_mm=0.7)
+    assert model("--spot", "0.7").ascan is None

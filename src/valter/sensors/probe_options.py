@@ -2,7 +2,8 @@
 true displacement) and the probe (:class:`~valter.sensors.probe_model.ProbeModel`).
 
 Each numeric probe option is one row of :data:`NUMBER_OPTIONS` (flag, the ProbeModel field
-it sets, its metavar and help), so its default is always the model's.
+it sets, its metavar and help), each A-scan option one of :data:`ASCAN_OPTIONS` (the
+AScanModel field), so its default is always the model's.
 """
 
 from __future__ import annotations
@@ -42,6 +43,11 @@ NUMBER_OPTIONS: tuple[tuple[str, str, str, str], ...] = (
      "tripod: distance of each element from the beam axis, mm"),
     ("--dropout", "dropout", "P", "probability that an echo is lost, 0..1"),
 )  # fmt: skip
+#: (flag, AScanModel field, metavar, help): the A-scan's numeric options.
+ASCAN_OPTIONS: tuple[tuple[str, str, str, str], ...] = (
+    ("--ascan-noise", "noise", "A", "noise per A-scan sample, relative to the front echo"),
+    ("--spot", "spot_mm", "MM", "standard deviation of the beam's spot on the surface, mm"),
+)
 
 
 def _numbers(count: int, example: str):
@@ -124,12 +130,7 @@ def add_probe_arguments(parser: argparse.ArgumentParser) -> None:
             metavar="X,Y,Z",
             help=f"{help_} (default: {shown})",
         )
-    for flag, what, metavar, help_ in NUMBER_OPTIONS:
-        default = getattr(defaults, what)
-        p.add_argument(
-            flag, dest=what, type=float, default=default, metavar=metavar,
-            help=f"{help_} (default: {default:g})",
-        )  # fmt: skip
+    _add_numbers(p, NUMBER_OPTIONS, defaults)
     p.add_argument(
         "--model",
         choices=MODELS,
@@ -140,31 +141,29 @@ def add_probe_arguments(parser: argparse.ArgumentParser) -> None:
         "(default: single)",
     )
     a = parser.add_argument_group("A-scan (single model; valter.sensors.ascan)")
-    scan = AScanModel()
     a.add_argument("--ascan", action="store_true", help="publish the gated A-scan with each echo")
-    a.add_argument(
-        "--ascan-noise",
-        type=float,
-        default=scan.noise,
-        metavar="A",
-        help=f"noise per A-scan sample, relative to the front echo (default: {scan.noise})",
-    )
-    a.add_argument(
-        "--spot",
-        type=float,
-        default=scan.spot_mm,
-        metavar="MM",
-        help=f"standard deviation of the beam's spot on the surface, mm (default: {scan.spot_mm})",
-    )
+    _add_numbers(a, ASCAN_OPTIONS, AScanModel())
+
+
+def _add_numbers(group: argparse._ArgumentGroup, rows, defaults: object) -> None:
+    """One float option per row (flag, field, metavar, help) whose dest is the field and
+    whose default is that field of ``defaults`` (a model with its default values)."""
+    for flag, what, metavar, help_ in rows:
+        default = getattr(defaults, what)
+        group.add_argument(
+            flag, dest=what, type=float, default=default, metavar=metavar,
+            help=f"{help_} (default: {default:g})",
+        )  # fmt: skip
 
 
 def probe_model_from_args(args: argparse.Namespace) -> ProbeModel:
     """The :class:`ProbeModel` of the parsed options (ValueError names a bad value)."""
     fields = {what: getattr(args, what) for _, what, _, _ in NUMBER_OPTIONS}
+    scan = {what: getattr(args, what) for _, what, _, _ in ASCAN_OPTIONS}
     return ProbeModel(
         beam_origin_mm=args.beam_origin_mm,
         beam_direction=args.beam_direction,
         model=args.model,
-        ascan=AScanModel(noise=args.ascan_noise, spot_mm=args.spot) if args.ascan else None,
+        ascan=AScanModel(**scan) if args.ascan else None,
         **fields,
     )
