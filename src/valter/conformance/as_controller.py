@@ -19,16 +19,7 @@ from valter.conformance.controller_records import Cycle, Session
 from valter.conformance.controller_verdicts import ControllerVerdicts
 from valter.conformance.rules import ACK_DELAY_S
 from valter.conformance.suite import Received, Suite
-from valter.protocol.messages import (
-    AlterData,
-    AlterEnd,
-    AlterMode,
-    AlterStart,
-    CycleRequest,
-    EndReason,
-    LocationReport,
-    Status,
-)
+from valter.protocol import messages
 from valter.protocol.timing import budget
 
 #: the pose the suite reports (READY of valter-emulator: tool point in WORLD, mm and deg)
@@ -81,8 +72,8 @@ class ControllerRole(ControllerVerdicts, ControllerProbes, Suite):
     ) -> None:
         first = self.next_cycle if first is None else first
         b = self.budget
-        start = AlterStart(
-            AlterMode.CUMULATIVE | AlterMode.WORLD,
+        start = messages.AlterStart(
+            messages.AlterMode.CUMULATIVE | messages.AlterMode.WORLD,
             cycle_us=round(self.cycle_s * 1e6),
             reply_lead=b.reply_lead,
             timeout_cycles=b.default_timeout_cycles,  # TIM-9
@@ -113,7 +104,7 @@ class ControllerRole(ControllerVerdicts, ControllerProbes, Suite):
         last = (first + len(s.cycles) - 1) & 0xFFFF
         if s.host_end is not None:  # SES-5: at the next boundary, ALTER_END HOST_REQUEST
             self.peer.hold_acks = False
-            self.send(AlterEnd(last, EndReason.HOST_REQUEST))
+            self.send(messages.AlterEnd(last, messages.EndReason.HOST_REQUEST))
             self.send(self._report(last))
             if probe:
                 self.not_reached = (
@@ -122,24 +113,25 @@ class ControllerRole(ControllerVerdicts, ControllerProbes, Suite):
         elif probe:
             self._probe_tail(s, last, boundary)
         else:
-            self.send(AlterEnd(last, EndReason.PROGRAM))
+            self.send(messages.AlterEnd(last, messages.EndReason.PROGRAM))
             self.send(self._report(last))
         s.t_end = self.line.now()
         self.session = None
         self.next_cycle = (last + 1) & 0xFFFF
 
-    def _status(self, s: Session) -> Status:
+    def _status(self, s: Session) -> messages.Status:
         lead = s.start.reply_lead
         if len(s.cycles) < lead:
-            return Status.MOVING
+            return messages.Status.MOVING
         due = s.cycles[-lead]
         on_time = [r for r in due.replies if r[2] <= due.boundary + lead * self.cycle_s]
-        return Status.MOVING if on_time else Status.MOVING | Status.REPLY_MISSED
+        moving = messages.Status.MOVING
+        return moving if on_time else moving | messages.Status.REPLY_MISSED
 
     def _request(self, s: Session, cycle: int, boundary: float, i: int) -> None:
         first_joint = (2 * len(s.cycles)) % 6
         joints = tuple(READY_JOINTS[(first_joint + k) % 6] for k in range(2))
-        req = CycleRequest(cycle, self._status(s), first_joint, joints)
+        req = messages.CycleRequest(cycle, self._status(s), first_joint, joints)
         c = Cycle(cycle, boundary)
         s.cycles.append(c)
         self.by_echo[cycle & 0xFF] = c
@@ -148,12 +140,12 @@ class ControllerRole(ControllerVerdicts, ControllerProbes, Suite):
         else:
             c.req = self.send(req)
 
-    def _report(self, cycle: int) -> LocationReport:
-        return LocationReport(cycle, *READY_LOCATION, READY_JOINTS)  # type: ignore[arg-type]
+    def _report(self, cycle: int) -> messages.LocationReport:
+        return messages.LocationReport(cycle, *READY_LOCATION, READY_JOINTS)  # type: ignore[arg-type]
 
     def _on_message(self, rec: Received) -> None:
         msg = rec.message
-        if isinstance(msg, AlterData):
+        if isinstance(msg, messages.AlterData):
             c = self.by_echo.get(msg.cycle) if self.session is not None else None
             if c is None:
                 self.stray.append((f"ALTER_DATA echo {msg.cycle}", rec.last))
@@ -161,7 +153,7 @@ class ControllerRole(ControllerVerdicts, ControllerProbes, Suite):
                 c.replies.append((msg, rec.first, rec.last))
         elif msg is None and rec.payload[:1] == b"\x11":
             self.stray.append((f"undecodable ALTER_DATA: {rec.error}", rec.last))
-        elif isinstance(msg, AlterEnd) and self.session is not None:
+        elif isinstance(msg, messages.AlterEnd) and self.session is not None:
             if self.session.host_end is None:
                 self.session.host_end = (msg.cycle, rec.last)
         else:

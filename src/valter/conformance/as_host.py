@@ -21,17 +21,8 @@ from valter.conformance.program import SESSIONS
 from valter.conformance.report import Verdict
 from valter.conformance.rules import VERSION_ERROR
 from valter.conformance.suite import Received, Suite
+from valter.protocol import messages
 from valter.protocol.ddcmp import ControlFrame, ControlType
-from valter.protocol.messages import (
-    STEP_MAX_MM,
-    AlterData,
-    AlterEnd,
-    AlterStart,
-    CycleRequest,
-    EndReason,
-    Error,
-    LocationReport,
-)
 from valter.protocol.timing import budget
 
 ACK_LAG_SLACK_S = 0.005  # the suite acknowledged late when it took ack_delay + this
@@ -134,7 +125,7 @@ class HostRole(SessionVerdicts, ProbeVerdicts, IdleLinkChecks, Suite):
         if msg is None:
             self.problems["protocol_error"].append(f"undecodable message: {rec.error}")
             return
-        if isinstance(msg, AlterStart):
+        if isinstance(msg, messages.AlterStart):
             self.versions.append(rec.payload[17] if len(rec.payload) > 17 else 1)
             if s is not None:
                 self.problems["alter_end"].append(
@@ -150,24 +141,24 @@ class HostRole(SessionVerdicts, ProbeVerdicts, IdleLinkChecks, Suite):
             self.session = Session(index, plan, msg, rec.last)
             self.sessions.append(self.session)
         elif s is None:
-            if isinstance(msg, CycleRequest):  # SES-2: requests only inside a session
+            if isinstance(msg, messages.CycleRequest):  # SES-2: requests only inside a session
                 self.problems["requests"].append(
                     f"CYCLE_REQUEST of cycle {msg.cycle} outside any session"
                 )
-        elif isinstance(msg, CycleRequest):
+        elif isinstance(msg, messages.CycleRequest):
             s.requests.append((msg, rec.first, rec.last))
             s.reads.append((rec.read, rec.chain))
             self._answer(s, len(s.requests) - 1, msg)
-        elif isinstance(msg, LocationReport):
+        elif isinstance(msg, messages.LocationReport):
             if s.end is not None:
                 s.final_report = True
                 self._close()
             elif not s.requests and s.report is None:
                 s.report, s.t_report = msg, rec.last
                 s.report_times = (rec.first, rec.read, rec.chain)
-        elif isinstance(msg, AlterEnd):
+        elif isinstance(msg, messages.AlterEnd):
             s.end, s.t_end = msg, rec.last
-        elif isinstance(msg, Error):
+        elif isinstance(msg, messages.Error):
             s.errors.append((msg, rec.last))
 
     def _refuse_version(self, payload: bytes) -> None:
@@ -185,39 +176,39 @@ class HostRole(SessionVerdicts, ProbeVerdicts, IdleLinkChecks, Suite):
     def _close(self) -> None:
         self.session = None
 
-    def _reply(self, s: Session, i: int, message: AlterData) -> None:
+    def _reply(self, s: Session, i: int, message: messages.AlterData) -> None:
         s.reply_end[i] = self.send(message)
 
-    def _answer(self, s: Session, i: int, req: CycleRequest) -> None:
+    def _answer(self, s: Session, i: int, req: messages.CycleRequest) -> None:
         echo = req.cycle & 0xFF
         plan = s.plan
         if plan == "timeout":
             if i < 3:
-                self._reply(s, i, AlterData(echo))
+                self._reply(s, i, messages.AlterData(echo))
             return
         if plan == "version":
-            self._reply(s, i, AlterData(echo))
+            self._reply(s, i, messages.AlterData(echo))
             if i == 2:  # ERROR VERSION (code 11), arg = "our" version 1
                 self.peer.send(struct.pack("<BHBh", 0x05, req.cycle, VERSION_ERROR, 1))
             return
         if plan != "probes" or s.host_end_sent is not None:
-            self._reply(s, i, AlterData(echo))
+            self._reply(s, i, messages.AlterData(echo))
             return
-        over = min(STEP_MAX_MM, s.start.step_limit_mm + 0.5)
+        over = min(messages.STEP_MAX_MM, s.start.step_limit_mm + 0.5)
         if i == 6:  # late: complete only after the boundary it is due at
             due = s.boundary(i + s.start.reply_lead, self.line.byte_s) or self.line.now()
             wire = 21 * self.line.byte_s
-            self.later.append((due + 0.002 - wire, AlterData(echo)))
+            self.later.append((due + 0.002 - wire, messages.AlterData(echo)))
             s.reply_end[i] = Tx(due + 0.002)
             return
         dx = over if i == 8 else -over if i == 9 else 0.0
-        self._reply(s, i, AlterData(echo, dx=dx))
+        self._reply(s, i, messages.AlterData(echo, dx=dx))
         if i == 2:
-            self.send(AlterData(echo))  # a second reply for the same cycle
+            self.send(messages.AlterData(echo))  # a second reply for the same cycle
         elif i == 4:
-            self.send(AlterData((echo + 9) & 0xFF))  # a cycle never requested
+            self.send(messages.AlterData((echo + 9) & 0xFF))  # a cycle never requested
         elif i == 11:
-            self.send(AlterEnd(req.cycle, EndReason.HOST_REQUEST))
+            self.send(messages.AlterEnd(req.cycle, messages.EndReason.HOST_REQUEST))
             s.host_end_sent = i
 
     # --- judging the sessions ------------------------------------------------------------
