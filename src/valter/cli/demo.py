@@ -17,10 +17,10 @@ Zenoh with its own role's mutual-TLS config and access control, and the probe si
 sample, which the gateway checks. The serial line is a pty behind a symlink named once
 per run, so nothing can reach a later run's pty through it.
 
-Exit codes: 0 the demo ran (figures in summary.json), 1 a process failed (its output is
-shown), 2 bad usage, 128 + N stopped by signal N (SIGINT, SIGTERM, SIGHUP). Every process
-the demo started is stopped when it ends, whatever ends it; if the demo itself is killed,
-the kernel stops them (each child dies with its parent).
+Exit codes: 0 the demo ran (figures in summary.json; also when stdout has gone by the end),
+1 a process failed (its output is shown), 2 bad usage, 128 + N stopped by signal N (SIGINT,
+SIGTERM, SIGHUP). Every process the demo started is stopped when it ends, whatever ends it;
+if the demo itself is killed, the kernel stops them (each child dies with its parent).
 """
 
 from __future__ import annotations
@@ -41,6 +41,7 @@ from valter.cli.demo_scenario import (
     gateway_key_args,
     write_scenario,
 )
+from valter.entry import report_of_done_work
 
 DEFAULT_OUT = Path("demo-out")
 #: what the scenario allows: the true cylinder's displacement (mm) and tilt (degrees)
@@ -232,12 +233,13 @@ def _run(args: argparse.Namespace) -> int:
         "flaws_found": flaws,
     }
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
-    print(table(summary))
-    print("\nflaws planted:")
-    for f in PLANTED_FLAWS:
-        print("  " + json.dumps(f))
-    print(f"flaws found by the C-scan ({out}/cscan/):")
-    for f in flaws:
-        print("  " + json.dumps(f))
-    print(f"\nwrote {out}/: summary.json, {scenario['program'].name}, *.mcap, plots-*/, cscan/")
+    with report_of_done_work("valter demo"):  # the figures are in summary.json
+        print(table(summary))
+        print("\nflaws planted:")
+        for f in PLANTED_FLAWS:
+            print("  " + json.dumps(f))
+        print(f"flaws found by the C-scan ({out}/cscan/):")
+        for f in flaws:
+            print("  " + json.dumps(f))
+        print(f"\nwrote {out}/: summary.json, {scenario['program'].name}, *.mcap, plots-*/, cscan/")
     return 0

@@ -27,8 +27,9 @@ part (``--alter-mode`` as for ``valter plan``; a rod's rings rolled about its ax
 T still sweeps exactly [-180, 180], :meth:`CylinderRegistration.move`). Prints
 registration.json.
 
-Exit codes: 0 registered; 1 a process failed, a model or recording that cannot be used,
-too few points, no fit; 2 bad usage or an invalid value.
+Exit codes: 0 registered (also when stdout has gone by the end); 1 a process failed, a
+model or recording that cannot be used, too few points, no fit; 2 bad usage or an invalid
+value.
 """
 
 from __future__ import annotations
@@ -49,6 +50,7 @@ from valter.cli.plan_common import (
     guarded,
     load_path,
 )
+from valter.entry import report_of_done_work
 
 PROG = "valter register"
 DEFAULT_OUT = Path("register-out")
@@ -259,5 +261,6 @@ def _run(args: argparse.Namespace) -> int:
         moved = fit.move(plan) if args.part == "cylinder" else move_path(plan, fit)
         _write(args.out / "moved.json", json.dumps(path_to_dict(moved), indent=1) + "\n")
         _write(args.out / "moved.v2", program_text(moved, alter_mode=args.alter_mode))
-    print(json.dumps(report))
+    with report_of_done_work(PROG):  # also in registration.json
+        print(json.dumps(report))
     return EXIT_OK

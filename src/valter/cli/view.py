@@ -14,8 +14,9 @@ cycles), for Foxglove with the shipped layout. Prints the new channels' message 
 
 --workpiece takes the JSON of the work piece (as valter-sensor-ultrasound's) to draw it.
 
-Exit codes: 0 done or stopped cleanly, 1 runtime problem (unreadable recording, port in
-use, Zenoh session), 2 bad usage.
+Exit codes: 0 done (a conversion: also when stdout has gone once --out is written) or
+stopped cleanly, 1 runtime problem (unreadable recording, port in use, Zenoh session), 2 bad
+usage.
 """
 
 from __future__ import annotations
@@ -26,7 +27,7 @@ import sys
 from pathlib import Path
 
 from valter.argv import check_output_file
-from valter.entry import stop_on_signals
+from valter.entry import report_of_done_work, stop_on_signals
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -129,7 +130,8 @@ def _convert(args: argparse.Namespace, workpiece: dict | None) -> int:
         args.out.unlink(missing_ok=True)  # ours: --out did not exist (checked above)
         print(f"valter view: {args.recording}: {reason}", file=sys.stderr)
         return 1
-    print(json.dumps({"out": str(args.out), "messages": counts}))
+    with report_of_done_work("valter view"):
+        print(json.dumps({"out": str(args.out), "messages": counts}))
     return 0
 
 
