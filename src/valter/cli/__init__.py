@@ -6,7 +6,9 @@ arguments, returning the exit code). Modules keep heavy imports inside ``func`` 
 ``valter --help`` stays fast.
 
 Exit codes: 0 success, 1 the command ran and found a problem (it says which), or its
-output could not be written (a closed pipe, a full disk: :mod:`valter.entry`), 2 bad usage.
+output could not be written (a closed pipe, a full disk: :mod:`valter.entry`; not a report
+of files already written: :func:`valter.entry.report_of_done_work`), 2 bad usage (one line:
+:class:`valter.argv.OneLineParser`).
 """
 
 from __future__ import annotations
