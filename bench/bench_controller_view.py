@@ -29,6 +29,9 @@ Runs: 28 ms cycles at 19200 and at 9600 baud (paced), and 4 ms cycles unpaced (t
 of KUKA RSI and ABB EGM; reply lead from the spec's rule, L = 2). Each 60 s by default
 (``--quick``: 10 s); ``BENCH_GATEWAY_SECONDS=600`` gives the issue's 10-minute soak;
 ``BENCH_CONTROLLER_VIEW_RUNS=19200`` (or ``9600``, ``4ms``, comma-separated) runs only those.
+``BENCH_GATEWAY_CPUS=1`` gives the gateway those CPUs (its ``--cpus``) and keeps the
+suite's controller and the sample publisher off them (a CPU of the gateway's own, as next
+to an arm); the stall monitors stay one per CPU.
 """
 
 from __future__ import annotations
@@ -133,6 +136,22 @@ def attribution(role, timing_log: Path) -> tuple[Summary, str]:
     return summarize(found), role.stalls.scheduling
 
 
+def cpu_split() -> tuple[list[str], set[int] | None]:
+    """The gateway's ``--cpus`` flags and the CPUs left for the rest, from
+    ``BENCH_GATEWAY_CPUS`` (unset: no pinning, ``([], None)``)."""
+    spec = os.environ.get("BENCH_GATEWAY_CPUS", "").strip()
+    if not spec:
+        return [], None
+    mine = {int(c) for c in spec.split(",")}
+    rest = os.sched_getaffinity(0) - mine
+    if not rest or not mine <= os.sched_getaffinity(0):
+        raise SystemExit(
+            f"BENCH_GATEWAY_CPUS={spec!r}: must name some, not all, of this "
+            f"process's CPUs {sorted(os.sched_getaffinity(0))}"
+        )
+    return ["--cpus", ",".join(map(str, sorted(mine)))], rest
+
+
 def run_one(tmp: Path, baud: int, cycle_s: float, paced: bool, seconds: float, rt: list[str]):
     """One run: the suite's controller against valter-gateway; returns (controller view,
     gateway summary, attribution summary)."""
@@ -146,6 +165,9 @@ def run_one(tmp: Path, baud: int, cycle_s: float, paced: bool, seconds: float, r
     zport = free_port()
     line = Line(baud, pty_link=link, paced=paced)
     procs: list[subprocess.Popen] = []
+    cpus, rest = cpu_split()
+    elsewhere = None if rest is None else (lambda: os.sched_setaffinity(0, rest))
+    before = os.sched_getaffinity(0)
     try:
         gw = subprocess.Popen(
             [
@@ -166,18 +188,25 @@ def run_one(tmp: Path, baud: int, cycle_s: float, paced: bool, seconds: float, r
                 "--sessions",
                 "1",
                 *rt,
+                *cpus,
             ],
             stdout=subprocess.PIPE,
             stderr=subprocess.DEVNULL,
             text=True,
         )
         procs.append(gw)
-        procs.append(subprocess.Popen([*PUBLISHER, str(zport)], env=with_repo_on_path()))
+        procs.append(
+            subprocess.Popen(
+                [*PUBLISHER, str(zport)], env=with_repo_on_path(), preexec_fn=elsewhere
+            )
+        )
+        if rest is not None:
+            os.sched_setaffinity(0, rest)  # the suite's controller (this thread)
         time.sleep(1.0)
         role = ControllerRole(line, Report("host", str(link), baud), cycle_s=cycle_s)
         # one monitor per CPU, above the controller: a steal of either vCPU is seen
         role.stalls = CpuStallMonitors(
-            STALL_THRESHOLD_S, 0.0005, priority=MONITOR_PRIORITY if rt else 0
+            STALL_THRESHOLD_S, 0.0005, cpus=before, priority=MONITOR_PRIORITY if rt else 0
         )
         restore = controller_priority(rt)  # the reference clock: one above the gateway
         try:
@@ -193,6 +222,7 @@ def run_one(tmp: Path, baud: int, cycle_s: float, paced: bool, seconds: float, r
         view["stalls_by_cpu"] = {cpu: s.count for cpu, s in role.stalls.summary_by_cpu().items()}
         return view, summary, found
     finally:
+        os.sched_setaffinity(0, before)
         stop(procs)
         line.close()
 
