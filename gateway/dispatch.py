@@ -32,7 +32,8 @@ from valter.protocol.timing import budget
 
 class Dispatch:
     """Session events -> reply path and bookkeeping; subclasses implement
-    :meth:`on_request`, :meth:`on_session_dropped` and :meth:`request_stop`."""
+    :meth:`on_request`, :meth:`on_session_started`, :meth:`on_session_dropped` and
+    :meth:`request_stop`."""
 
     books: Bookkeeping
     path: ReplyPath
@@ -47,6 +48,9 @@ class Dispatch:
         self._in_session = False
 
     def on_request(self, request: CycleRequest, read_ns: int) -> None:
+        raise NotImplementedError
+
+    def on_session_started(self) -> None:
         raise NotImplementedError
 
     def on_session_dropped(self) -> None:
@@ -115,6 +119,7 @@ class Dispatch:
         self.path.on_start(ev.start, ev.deadline_s)
         books.begin_session()
         books.state = "altering"
+        self.on_session_started()
         books.event(
             "alter_start",
             f"mode {ev.start.mode!r} cycle {ev.start.cycle_us} us lead {ev.start.reply_lead}"

@@ -289,17 +289,16 @@ class Gateway(Dispatch):
         """Every :data:`SAMPLE_POLL_S`: poll samples and check them (while ALTER runs, as
         gateway.sample_feed says); queue the bus's work and the chunk check in the slack,
         unless replies flow (they then follow each reply)."""
-        if self.wait.pending or self.session.alter is None:
-            self.samples.poll()
-            self.intake.drain()
-            self.wait.check()
-        else:
-            self.samples.tick(time.monotonic_ns())
+        self.samples.tick(time.monotonic_ns(), self.wait.pending or self.session.alter is None)
+        self.wait.check()
         if time.monotonic_ns() - self.times.last_reply_ns > REPLYING_NS:
             self.slack.add(*self._periodic)  # else after each reply
         if not self._stop.is_set():
             wait_s = SAMPLE_POLL_IDLE_S if self.session.alter is None else SAMPLE_POLL_S
-            self._loop.call_later(wait_s, self.times.timed, "sample_tick", self._sample_tick)
+            self.samples.next_tick(wait_s, self._sample_tick)
+
+    def on_session_started(self) -> None:
+        self.samples.session_started(SAMPLE_POLL_S)
 
     def on_session_dropped(self) -> None:
         self.wait.cancel()

@@ -81,7 +81,8 @@ class CorrectionOptions:
 
     clock: str = spec(
         Enum(("wall", "lockstep")),
-        "wall: use the freshest sample, never wait; lockstep (emulator --clock lockstep): "
+        "wall: use the latest sample checked before the request, never wait; lockstep "
+        "(emulator --clock lockstep): "
         "use the sample tagged with the request's cycle, waiting at most lockstep_wait_ms",
         default="wall",
     )

@@ -7,20 +7,31 @@ that window's start, the cut-off (:meth:`SampleFeed.arm_cutoff`, after each repl
 request is answered with the latest sample checked by then
 (:meth:`gateway.intake.SampleIntake.latest_valid`): a sample that arrives after the cut-off
 serves the next request, about 2.5 ms later than it could have, and no number of samples
-can make a reply wait for their checks. Lockstep: the request's own sample is waited for
-(:class:`gateway.intake.LockstepWait`), so the loop polls and checks at once.
+can make a reply wait for their checks. When a session starts, the samples are polled and
+checked at once and the tick goes from its idle period to its running one
+(gateway.loop), so the first request's sample is no older than the tick's period. Lockstep:
+the request's own sample is waited for (:class:`gateway.intake.LockstepWait`), so the loop
+polls and checks at once.
+
+Bounded: a poll takes at most :data:`gateway.telemetry.POLL_LIMIT` samples a source and
+happens only while fewer than :data:`REFILL_BELOW` wait to be checked, so under a flood
+the rest stays in Zenoh's bounded FIFO (its back-pressure applies) and the gateway's own
+queue stays short.
 """
 
 from __future__ import annotations
 
 import time
 from collections.abc import Callable, Iterable
+from typing import Any
 
 from gateway.intake import SampleIntake
 from gateway.next_request import NextRequest
 from gateway.slack import SLICE_BUDGET_NS, Slack
-from gateway.telemetry import SensorMessage
+from gateway.telemetry import POLL_LIMIT, SensorMessage
 
+#: poll only while fewer samples than this wait to be checked (one poll's worth)
+REFILL_BELOW = POLL_LIMIT
 #: runs ``work`` after ``delay_s`` (s) under the loop's timer name ``name``
 CallLater = Callable[[float, str, Callable[[], None]], object]
 
@@ -40,20 +51,40 @@ class SampleFeed:
     ) -> None:
         self.intake, self.source, self.slack = intake, source, slack
         self.next_request, self.call_later, self.active = next_request, call_later, active
+        self._tick: Any = None  # the loop's next sample tick (a timer handle) and its work
+        self._tick_work: Callable[[], None] | None = None
+
+    def next_tick(self, delay_s: float, work: Callable[[], None]) -> None:
+        """Arm the loop's sample tick ``work`` in ``delay_s`` (s)."""
+        self._tick, self._tick_work = self.call_later(delay_s, "sample_tick", work), work
+
+    def session_started(self, period_s: float) -> None:
+        """ALTER started: poll and check now, and tick every ``period_s`` from now (the
+        idle tick's period would leave the first request's sample up to that old)."""
+        self.slack.add(self.drain)
+        if self._tick is not None and self._tick_work is not None:
+            self._tick.cancel()
+            self.next_tick(period_s, self._tick_work)
 
     def poll(self) -> None:
-        """Queue what the source received since the last poll (nothing checked)."""
-        self.intake.take(self.source())
+        """Queue what the source received since the last poll (nothing checked), unless
+        :data:`REFILL_BELOW` samples or more already wait."""
+        if len(self.intake) < REFILL_BELOW:
+            self.intake.take(self.source())
 
     def drain(self) -> bool:
         """Poll, then check and record the queue for one slice; True while more is left."""
         self.poll()
         return self.intake.drain(SLICE_BUDGET_NS)
 
-    def tick(self, now_ns: int) -> None:
-        """The loop's sample tick while a session runs: a check, unless the next request is
-        due soon (monotonic ``now_ns``)."""
-        if not self.next_request.due_soon(now_ns):
+    def tick(self, now_ns: int, at_once: bool) -> None:
+        """The loop's sample tick (monotonic ``now_ns``): with ``at_once`` (no session, or
+        a lockstep request waiting) poll and check now; else a check in the slack, unless
+        the next request is due soon."""
+        if at_once:
+            self.poll()
+            self.intake.drain()
+        elif not self.next_request.due_soon(now_ns):
             self.slack.add(self.drain)
 
     def arm_cutoff(self) -> None:

@@ -5,8 +5,8 @@ Zenoh channel that the loop drains, so they never take the GIL from the loop.
 - **Samples**: one subscription per configured source, on its exact key
   (``valter/<robot>/sensor/<kind>/<id>``), into a FIFO channel (:data:`SAMPLE_QUEUE`):
   samples on other keys, a flood under a made-up id included, are dropped by Zenoh and
-  cost the loop nothing. :meth:`Telemetry.poll` drains it (about 1.5 us a sample) when a
-  request arrives and on a short timer; a payload over :data:`MAX_PAYLOAD_BYTES` is not
+  cost the loop nothing. :meth:`Telemetry.poll` drains it (about 1.5 us a sample) between
+  requests (gateway.sample_feed says when); a payload over :data:`MAX_PAYLOAD_BYTES` is not
   copied (its size is kept, the intake counts it ``oversized``).
 - **Foreign samples**: a second subscription on ``valter/<robot>/sensor/*/*`` into a ring
   channel (:data:`FOREIGN_QUEUE`, oldest dropped) that the loop drains in its slack
@@ -127,9 +127,10 @@ class Telemetry:
 
     def poll(self, limit: int = POLL_LIMIT) -> list[SensorMessage]:
         """The samples received since the last call, oldest first, undecoded (their
-        receive times are those of this call), at most ``limit`` per source: a flood
-        stays in Zenoh's FIFO (whose back-pressure then applies) instead of costing the
-        request being answered milliseconds of copying."""
+        receive times are those of this call), at most ``limit`` per source: with the
+        caller polling only while its queue is short (gateway.sample_feed), a flood stays
+        in Zenoh's FIFO (whose back-pressure then applies) instead of costing the loop
+        milliseconds of copying."""
         out: list[SensorMessage] = []
         mono, wall = time.monotonic_ns(), time.time_ns()
         for subscriber in self._subscribers:
