@@ -151,7 +151,8 @@ class GatewayStatus(Payload):
     robot: str = spec(NAME, "robot name, as in the key")
     stamp_ns: int = spec(STAMP_NS, "wall clock (time.time_ns) of the answer")
     state: str = spec(
-        Text(r"[a-z][a-z_]{0,31}"), "link and ALTER state, e.g. linking, idle, altering, holding"
+        Text(r"[a-z][a-z_]{0,31}"),
+        "link and ALTER state: starting, linking, idle, altering or ending",
     )
     uptime_s: float = spec(Float(0, 1e9, unit="s"), "seconds since the gateway started")
     cycles: int = spec(CYCLE, "ALTER cycles answered")
