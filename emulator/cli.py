@@ -165,8 +165,9 @@ def build_parser() -> argparse.ArgumentParser:
         "--timeout-cycles",
         Int(0, 255, "cycles"),
         "consecutive missing replies tolerated before REPLY_TIMEOUT (default: the smallest, "
-        "at least 3, that survives one corrupted or lost request at --baud, spec TIM-9: 27 at "
-        "9600, 5 at 19200, 3 at 38400)",
+        "at least 3, that survives one corrupted or lost request at --baud and "
+        "--feedback-joints, spec TIM-9: with up to 2 feedback joints 26 at 9600, 5 at 19200, "
+        "3 at 38400; more joints make longer requests and need more)",
         metavar="N",
     )
     add_field(

@@ -26,9 +26,20 @@ def test_the_reply_lead_table_is_the_budgets() -> None:
 
 
 def test_the_documented_default_tolerance_is_the_budgets() -> None:
+    from emulator.cli import build_parser
+
     line = next(x for x in DOC.read_text().splitlines() if x.startswith("| `--timeout-cycles`"))
+    shown = " ".join(build_parser().format_help().split())  # --help said "27 at 9600"
     for baud in BAUD_RATES:
         assert f"{budget(baud).default_timeout_cycles} at {baud}" in line
+        assert f"{budget(baud).default_timeout_cycles} at {baud}" in shown
+
+    def tolerance(baud: int, n: int) -> str:
+        return str(budget(baud, feedback_joints=n).default_timeout_cycles)
+
+    three = ", ".join(tolerance(b, 3) for b in BAUD_RATES)
+    more = ", ".join(tolerance(19200, n) for n in (4, 5, 6))
+    assert f"with 3 joints {three};" in line and f"{more} at 19200" in line
 
 
 def test_a_configuration_that_does_not_fit_the_line_is_refused() -> None:  # TIM-5

@@ -204,6 +204,8 @@ def test_plugin_help_and_script_exist() -> None:
     )
     assert result.returncode == 0
     assert "--connect" in result.stdout and "Exit codes" in result.stdout
+    # docs/sensing.md 1.0: the help says which beam and part compose with a planned scan
+    assert "--beam-dir -1,0,0" in " ".join(result.stdout.split())
 
 
 def test_sensor_list_reports_a_plugin_that_fails_to_load(tmp_path) -> None:

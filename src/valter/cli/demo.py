@@ -4,12 +4,13 @@ The emulated VAL-II controller (``valter-emulator`` on a pty) runs the ring scan
 upright cylinder (uniformly spaced circles scanned in alternating directions, a VAL-II
 program with external ALTER); the simulated ultrasound probe (``valter-sensor-ultrasound``)
 measures the TRUE cylinder, which is 3 mm off and 1 degree tilted from the model the path
-was planned on; the gateway (``valter-gateway``) corrects the path every 28 ms cycle from the
-probe's standoff and tilt. All three are separate processes joined by a Zenoh peer session
-on loopback. The scan runs twice: with ALTER corrections, and with the gateway answering
-zero (the uncorrected error). Writes DIR (default ``demo-out/``; new, empty, or a previous
-demo's): the MCAP recording of each run, the report's plots, the program that ran, and
-``summary.json``.
+was planned on; the gateway (``valter-gateway``) corrects the path every 28 ms cycle from
+the probe's standoff and the surface it estimates from the standoffs (the single-element
+probe measures no tilt: docs/sensing.md 1.1). All three are separate processes joined by a
+Zenoh peer session on loopback. The scan runs twice: with ALTER corrections, and with the
+gateway answering zero (the uncorrected error). Writes DIR (default ``demo-out/``; new,
+empty, or a previous demo's): the MCAP recording of each run, the report's plots, the
+program that ran, and ``summary.json``.
 
 The run is authenticated as a real deployment would be (docs/security.md): ``valter keys
 init`` writes DIR/keys/ (kept and reused by later runs into DIR), every process joins

@@ -90,8 +90,23 @@ def load_workpiece(text: str | None) -> Workpiece:
     return workpiece_from_dict(data)
 
 
+#: Why the probe's defaults alone do not feed a planned scan, and what does (docs/sensing.md 1.0).
+COMPOSE_NOTE = (
+    "The defaults (beam +z in TOOL, the rod above) are not the planner's or the gateway's: "
+    "a scan from `valter paths` or `valter plan cylinder` points the beam along TOOL -x "
+    "(its beam_tool, the gateway's --beam-tool default) at a rod based at 500,150,200, "
+    "radius 40, height 200, so with the defaults the beam finds no surface (no_echo). Give "
+    "--beam-dir -1,0,0 (it must equal the plan's beam_tool and the gateway's --beam-tool; a mesh "
+    'plan names its own) and --workpiece the planned part, e.g. \'{"type": "cylinder", '
+    '"base_mm": [500, 150, 200], "axis": [0, 0, 1], "radius_mm": 40, '
+    "\"height_mm\": 200}', with --offset/--tilt for the true part's error."
+)
+
+
 def add_probe_arguments(parser: argparse.ArgumentParser) -> None:
-    """The workpiece, probe and A-scan option groups."""
+    """The workpiece, probe and A-scan option groups, and :data:`COMPOSE_NOTE` at the top
+    of the epilog."""
+    parser.epilog = COMPOSE_NOTE + (f" {parser.epilog}" if parser.epilog else "")
     g = parser.add_argument_group("workpiece (WORLD frame, mm and degrees)")
     g.add_argument(
         "--workpiece",
