@@ -222,10 +222,14 @@ class SampleGate:
             return None
         age_ns = now_ns - m.mono_ns
         if age_ns > max_age_ns:
-            self.reject(m.key, "stale", f"{age_ns / 1e6:.1f} ms old")
+            self.reject(self.source_of(m.key), "stale", f"{age_ns / 1e6:.1f} ms old")
             return None
         if age_ns < -FUTURE_TOLERANCE_NS:
-            self.reject(m.key, "future", f"mono_ns {-age_ns / 1e6:.1f} ms ahead of the receiver")
+            self.reject(
+                self.source_of(m.key),
+                "future",
+                f"mono_ns {-age_ns / 1e6:.1f} ms ahead of the receiver",
+            )
             if self.latest is m:
                 self.latest = None
             return None

@@ -112,3 +112,12 @@ def test_a_keystore_that_cannot_be_used_is_a_usage_error(tmp_path):
     assert run.returncode == 2
     assert "keystore" in run.stderr and "Traceback" not in run.stderr
     assert len(run.stderr.strip().splitlines()) == 1
+
+
+def test_a_stale_latest_sample_is_counted_under_its_source_name_not_its_key():
+    intake = _intake()
+    intake.take([_message(_sample(1))])
+    intake.drain()
+    later = time.monotonic_ns() + 2 * 10**9
+    assert intake.latest_valid(later, max_age_ns=10**9) is None
+    assert intake.gate.log.by_source() == {"ultrasound/ultrasound0": {"stale": 1}}
