@@ -142,7 +142,12 @@ class SampleGate:
             self.reject(source, "malformed", f"schema {schema}; allowed {allowed}")
             return None
         if sample.robot != self.robot or f"ultrasound/{sample.id}" != source:
-            self.reject(source, "unknown_source", f"payload names {sample.robot}/{sample.id}")
+            self.reject(
+                source, "unknown_source",
+                f"payload names robot {sample.robot!r}, id {sample.id!r} on key "
+                f"{message.key!r}; allowed: robot {self.robot!r}, kind 'ultrasound', the id "
+                "of its key",
+            )  # fmt: skip
             return None
         if not sample.echo:
             return self._refuse(source, sample, "no_echo", "no surface echo")
