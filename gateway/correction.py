@@ -182,8 +182,6 @@ class Corrector:
         #: the PV law's integrated offset, WORLD axes, mm and deg
         self.world_offset = [0.0] * 6
         self.roll_total_deg = 0.0
-        #: the roll's part of ``world_offset``'s rotation, deg (``Prepared.roll_held``)
-        self.roll_held_deg = (0.0, 0.0, 0.0)
 
     def prepare_roll(self, joints_deg) -> None:
         """Compute the null-space roll velocity (eq. 6's secondary term) at ``joints_deg``
@@ -204,13 +202,7 @@ class Corrector:
             return self.surface.at(c, position_mm, rotation, self.world_offset)
 
         self.prepared = self.lin.prepare(
-            joints_deg,
-            cycle,
-            surface,
-            self._roll_qdot,
-            self.roll_total_deg,
-            self.total,
-            self.roll_held_deg,
+            joints_deg, cycle, surface, self._roll_qdot, self.roll_total_deg, self.total
         )
         return self.prepared
 
@@ -259,7 +251,6 @@ class Corrector:
             self.total, self.world_offset = total, world
             roll = prep.roll_deg
             self.roll_total_deg += roll
-            self.roll_held_deg = prep.roll_held
             inputs, error_map = (e_s, t_u, t_v), prep.error
             used_joints, incidence = prep.joints_deg, prep.incidence_deg
         after = self.world_offset

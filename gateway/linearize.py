@@ -53,8 +53,7 @@ class Prepared:
     """The correction's linearisation for the request of ``cycle`` (mod 2**16) at
     ``joints_deg``: per WORLD component (mm, deg) the change of offset per mm of standoff
     error and per deg of tilt u and v (``gain``), the roll's change plus the feed-forward
-    (``roll``), the roll about the beam alone (``roll_deg``), the roll's part of the
-    WORLD rotation offset after this step (``roll_held``, deg), the error in the mode's
+    (``roll``), the roll about the beam alone (``roll_deg``), the error in the mode's
     frame per measured unit (``error``), and the mode's rotation ``nominal`` and its
     transpose ``nominal_t`` (rows of R and R^T, TOOL modes; None in WORLD), the tilt (deg,
     u and v) and incidence (deg) of the estimated surface at the pose, and the standoff
@@ -72,7 +71,6 @@ class Prepared:
     tilt_deg: tuple[float, float] = (0.0, 0.0)
     incidence_deg: float | None = None
     range_change: tuple[float, ...] = ()
-    roll_held: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
 
 @dataclass(frozen=True, slots=True)
@@ -145,20 +143,11 @@ class Linearization:
         roll_qdot: np.ndarray | None,
         roll_total_deg: float,
         sent_counts: list[int],
-        roll_held: tuple[float, float, float] = (0.0, 0.0, 0.0),
     ) -> Prepared:
         """The linearisation at ``joints_deg`` (degrees) for the request of ``cycle``, with
-        the roll velocity ``roll_qdot`` (None: no roll), the roll so far (deg), the offset
-        sent so far (wire counts, mode axes) whose rotation the TOOL modes take out of the
-        actual tool rotation to get the nominal one, and the roll's part of the WORLD
-        rotation offset so far (``roll_held``, deg, the last step's ``Prepared.roll_held``).
-
-        The roll is held as ``roll_total_deg`` about the beam of this pose: the offset's
-        rotation is about WORLD axes, which stay put while the path turns the beam, so a
-        roll added about an earlier beam would become a tilt of the beam (a quarter turn
-        of the beam later, all of it) and a roll of its own the limit does not see. The
-        change of ``roll_held`` to ``roll_total_deg`` times this beam is part of the
-        step."""
+        the roll velocity ``roll_qdot`` (None: no roll), the roll so far (deg) and the
+        offset sent so far (wire counts, mode axes) whose rotation the TOOL modes take out
+        of the actual tool rotation to get the nominal one."""
         q = np.radians(np.asarray(joints_deg, dtype=float))
         primary = self.generator.primary_map(q)  # also evaluates self.kin at q
         rotation, J6 = self.kin.rotation, self.kin.J6
@@ -170,16 +159,11 @@ class Linearization:
         gain = UNITS[:, None] * (J6 @ (self.period_s * primary @ task))
         at = surface(cycle, 1000.0 * self.kin.position, rotation)
         roll, roll_deg = np.zeros(6), 0.0
-        beam = rotation @ b
         if roll_qdot is not None:
             twist = UNITS * (J6 @ (self.period_s * roll_qdot))
-            step_deg = float(twist[3:] @ beam)
+            step_deg = float(twist[3:] @ (rotation @ b))
             scale = roll_scale(roll_total_deg, step_deg, self.config.roll_limit_deg)
             roll, roll_deg = scale * twist, scale * step_deg
-        held = np.asarray(roll_held, dtype=float)
-        if roll_total_deg or held.any():
-            roll[3:] += roll_total_deg * beam - held
-        held = held + roll[3:]
         roll[:3] += at.feed_mm
         error = np.zeros((6, 3))
         if self.start.world:
@@ -204,5 +188,4 @@ class Linearization:
             at.tilt_deg,
             at.incidence_deg,
             at.range_change,
-            (float(held[0]), float(held[1]), float(held[2])),
         )

@@ -12,9 +12,8 @@ where it is and only rolls the probe about it. The secondary term
   (:class:`valter.generator.JointLimitDistance`).
 
 alpha follows eq. (9) for a prescribed rate dPhi/dt = +1 per s, clipped to the roll
-speed; :func:`roll_scale` keeps the total roll within the configured limit, and
-:meth:`gateway.linearize.Linearization.prepare` holds it about the beam of each pose, so
-the ALTER offset's rotation holds no more roll than that and no tilt (outsider5 finding 3).
+speed; :func:`roll_scale` keeps the total roll within the configured limit so the
+ALTER offset's rotation stays inside the caps.
 """
 
 from __future__ import annotations

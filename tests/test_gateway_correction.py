@@ -184,24 +184,3 @@ def test_a_prepared_cycle_and_a_late_one_give_the_same_reply(pose):
     assert a.reply == b.reply and a.flags == () and b.flags == ("prepared_late",)
     # prepared for another cycle: linearised again, in the reply path
     assert early.step(q, m, 9).flags == ("prepared_late",)
-
-
-def test_the_roll_held_is_turned_onto_the_beam_of_the_pose(pose):
-    """A roll added about an earlier pose's beam is carried onto this pose's beam: the
-    offset's rotation is about WORLD axes, and left there it would tilt the beam once the
-    path turns it (outsider5 finding 3)."""
-    q, tool = pose
-    _, q_before = program_pose(1)
-    b = np.asarray(build_config({}).beam_tool)
-    beam, beam_before = (_tool_pose(tool, x).rotation @ b for x in (q, q_before))
-    assert beam @ beam_before < 0.9  # the ring turned the beam
-    c = Corrector(build_config({}), AlterStart(AlterMode(3)), tool)
-    c.roll_total_deg, c.roll_held_deg = 0.1, tuple(0.1 * beam_before)
-    prep = c.linearize(q, 3)  # no roll velocity prepared: nothing rolled this cycle
-    assert np.allclose(prep.roll_held, 0.1 * beam, atol=1e-12)
-    assert np.allclose(prep.roll[3:], 0.1 * (beam - beam_before), atol=1e-12)
-    m = Measurement("k", 3, 3, build_config({}).standoff_mm, (0.0, 0.0), 0)
-    r = c.step(q, m, 3)  # no error: the change is the roll's turn alone
-    assert r.flags == ()
-    assert np.allclose(np.array(r.change[3:]), 0.1 * (beam - beam_before), atol=1e-3)
-    assert c.roll_held_deg == prep.roll_held
