@@ -155,7 +155,8 @@ class CorrectionOptions:
     )
     roll_limit_deg: float = spec(
         Float(0.0, 60.0, "deg"),
-        "largest total roll the redundancy term may add",
+        "largest sum of the roll angles the redundancy term may add (not a bound on the "
+        "rotation offset: docs/gateway.md, Redundancy)",
         default=1.5,
         metavar="DEG",
     )
