@@ -99,6 +99,7 @@ def _replay(path: str, as_json: bool) -> int:
                     "first_difference": result.first_difference,
                     "truncated": result.truncated,
                     "missing": result.missing,
+                    "recorded": result.recorded,
                 }
             )
         )

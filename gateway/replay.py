@@ -13,6 +13,15 @@ redundancy, clamps, mode, encoding) is recomputed and each reply's bytes compare
 recorded ones, and, in a recording whose ``/gateway/correction`` schema has them (version
 3), the surface estimate's incidence and the standoff prediction too.
 
+The replies are taken in the order the gateway computed them, not the file's: the loop
+records a read's replies after the read, but an ALTER_END of the same read at once, so the
+replies to the last requests before the controller's ALTER_END follow it in the file (and
+may follow the next ALTER_START). The controller's ALTER_END names its last request's cycle
+(MSG-10); a reply recorded after it to a cycle not later than that one belongs to the ended
+session and is replayed there (:func:`in_reply_order`; the slack records them within
+milliseconds, long before the next ALTER_START can come, TIM-6). Every recorded reply is compared:
+one the replay cannot place in an ALTER session is a difference, never skipped.
+
 The recording must hold every reply the gateway wrote: its ``/gateway/summary`` names
 ``replies_written``, and a recording with fewer corrections than that is not reproduced
 (``missing`` says how many are absent). A recording cut short (SIGKILL) has no summary:
@@ -33,7 +42,7 @@ from valter.bus.codec import SchemaError, decode
 from valter.bus.payloads import UltrasoundEcho, UltrasoundSample
 from valter.protocol import AlterStart, CycleRequest, LocationReport
 from valter.protocol.describe import message_from_fields
-from valter.recording import read_recording
+from valter.recording import RecordedMessage, read_recording
 
 
 @dataclass(frozen=True)
@@ -47,10 +56,17 @@ class ReplayResult:
     first_difference: str | None
     truncated: bool
     missing: int | None = None
+    #: replies the recording holds (``/gateway/correction``); all were compared when ok
+    recorded: int = 0
 
     @property
     def ok(self) -> bool:
-        return self.first_difference is None and self.replies > 0 and not self.missing
+        return (
+            self.first_difference is None
+            and self.replies > 0
+            and self.replies == self.recorded
+            and not self.missing
+        )
 
 
 class _Joints:
@@ -84,6 +100,35 @@ class _Joints:
         return self.now
 
 
+def _not_after(cycle: int, last: int) -> bool:
+    """``cycle`` is ``last`` or before it, on the 16-bit cycle counter."""
+    return (last - cycle) & 0xFFFF < 0x8000
+
+
+def in_reply_order(messages: list[RecordedMessage]) -> list[RecordedMessage]:
+    """``messages`` with each reply (``/gateway/correction``) recorded after a controller's
+    ``/alter/end`` to a cycle not later than the one it names (MSG-10: its last request)
+    moved before that end, in their order. The next ``/alter/start`` or the first reply to
+    a later cycle ends the search: what follows is the next session's (a controller that
+    restarted counts cycles anew, so a later session's can be lower)."""
+    out: list[RecordedMessage] = []
+    end: tuple[int, int] | None = None  # where the last /alter/end is in out, its cycle
+    for msg in messages:
+        if msg.topic == "/alter/end":
+            end = (len(out), msg.data["cycle"])
+        elif msg.topic == "/alter/start":
+            end = None
+        elif msg.topic == "/gateway/correction" and end is not None:
+            at, last = end
+            if _not_after(msg.data["cycle"], last):
+                out.insert(at, msg)
+                end = (at + 1, last)
+                continue
+            end = None
+        out.append(msg)
+    return out
+
+
 def replay(path: str | Path) -> ReplayResult:
     rec = read_recording(path)
     configs = rec.topic("/config")
@@ -101,7 +146,10 @@ def replay(path: str | Path) -> ReplayResult:
         except SchemaError as exc:
             raise ValueError(f"{path}: an accepted /sensor sample does not decode: {exc}") from None
         samples[(msg.data["key"], sample.seq)] = sample
-    entries = [CorrectionEntry.from_json(m.data) for m in rec.topic("/gateway/correction")]
+    messages = in_reply_order(rec.messages)
+    entries = [
+        CorrectionEntry.from_json(m.data) for m in messages if m.topic == "/gateway/correction"
+    ]
     channel = rec.schemas.get("/gateway/correction", {}).get("properties", {})
     with_estimate = "incidence_deg" in channel and "predicted_mm" in channel
     joints = _Joints(entries)
@@ -112,9 +160,11 @@ def replay(path: str | Path) -> ReplayResult:
         summaries = rec.topic("/gateway/summary")
         written = summaries[-1].data["replies_written"] if summaries else None
         missing = None if written is None else max(0, written - len(entries))
-        return ReplayResult(replies, reply_path.session, difference, rec.truncated, missing)
+        return ReplayResult(
+            replies, reply_path.session, difference, rec.truncated, missing, len(entries)
+        )
 
-    for msg in rec.messages:
+    for msg in messages:
         if msg.topic == "/alter/start":
             start = message_from_fields(msg.data)
             assert isinstance(start, AlterStart)
@@ -127,8 +177,6 @@ def replay(path: str | Path) -> ReplayResult:
             reply_path.on_location(report)
         elif msg.topic == "/gateway/correction":
             d = joints.take()
-            if reply_path.corrector is None:
-                continue
             m = None
             if d.sample_key is not None:
                 sample = samples.get((d.sample_key, d.sample_seq))
@@ -139,7 +187,8 @@ def replay(path: str | Path) -> ReplayResult:
                     )
                 m = measurement_of(d.sample_key, sample)
             answered = reply_path.on_request(CycleRequest(d.cycle), 0, m, ())
-            assert answered is not None
+            if answered is None:
+                return result(f"cycle {d.cycle}: a reply recorded outside an ALTER session")
             got = answered[0].encode().hex()
             reply_path.prepare_next()
             replies += 1

@@ -4,12 +4,14 @@ tests/gateway_process_rig.py)."""
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import signal
 import time
 
 import pytest
 
+from gateway.replay import replay as gateway_replay
 from gateway.timing_log import read_timing_log
 from tests.gateway_process_rig import (
     Sensor,
@@ -185,24 +187,41 @@ def test_host_fault_on_data_loss(rig):
 )
 def test_replay_reports_the_first_difference(rig, tmp_path, field, value):
     """A reply's bytes, and in a version 3 recording (docs/gateway.md) the standoff
-    prediction too, are compared: a changed one is named with its cycle."""
+    prediction too, are compared: a changed one is named with its cycle. That includes the
+    replies the loop records after the controller's ALTER_END (its records are written in
+    the slack after each reply, the ALTER_END when it is read: outsider5 finding 1, the
+    order here as in that report's recording), and only a replay that compared every reply
+    the summary says were written says all were reproduced."""
     controller, _start, _zport, record = rig
     gateway = gateway_up(rig)
     controller.start_alter(mode=3)
     for cycle in range(10):
         controller.request(cycle)
-    assert stop_gateway(gateway)[0] == 0
+    controller.send(protocol.AlterEnd(9, protocol.EndReason.PROGRAM))
+    controller.collect(0.3)
+    code, summary = stop_gateway(gateway)
+    assert code == 0 and summary["replies_written"] == 10 and summary["sessions"] == 1
     source = read_recording(record)
     assert field in source.schemas["/gateway/correction"]["properties"]
+    ends = [m for m in source.messages if m.topic == "/alter/end"]
+    rest = [m for m in source.messages if m.topic != "/alter/end"]
+    after_8 = next(
+        i + 1
+        for i, m in enumerate(rest)
+        if m.topic == "/gateway/correction" and m.data["cycle"] == 8
+    )
+    late = dataclasses.replace(source, messages=rest[:after_8] + ends + rest[after_8:])
+    result = gateway_replay(edited_copy(late, tmp_path / "late.mcap", lambda _t, d: d))
+    assert result.ok and result.replies == result.recorded == 10
 
     def tamper(topic: str, data: dict) -> dict:
-        if topic == "/gateway/correction" and data["cycle"] == 6:
+        if topic == "/gateway/correction" and data["cycle"] == 9:
             return {**data, field: value}
         return data
 
-    run = replay(edited_copy(source, tmp_path / "tampered.mcap", tamper))
+    run = replay(edited_copy(late, tmp_path / "tampered.mcap", tamper))
     assert run.returncode == 1
-    assert "cycle 6" in run.stdout and str(value) in run.stdout
+    assert "cycle 9" in run.stdout and str(value) in run.stdout
 
 
 def test_a_version_1_controller_is_refused_and_named(rig):  # VER-3
