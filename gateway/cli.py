@@ -2,7 +2,8 @@
 
 Exit codes: 0 clean stop (signal, ``--sessions`` or ``--duration-s`` reached; with
 ``--replay``: every reply reproduced), 1 runtime failure (with ``--replay``: a reply
-differs, the first difference is printed), 2 bad usage or configuration.
+differs, the first difference is printed; a port refused for good, gateway.port, its
+reason the last line on stderr), 2 bad usage or configuration.
 """
 
 from __future__ import annotations
@@ -29,7 +30,10 @@ goes to standard output. docs/security.md, "What Zenoh refused".
 
 Exit codes: 0 clean stop (SIGINT/SIGTERM end ALTER and flush the recording; --sessions or
 --duration-s reached) or, with --replay, every recorded reply reproduced; 1 runtime
-failure or, with --replay, a reply that differs; 2 bad usage or configuration.
+failure (among them a port another process holds: it is opened exclusively; a raw
+/dev/pts/N that is absent or hung up, as its number goes to the next pty: give the
+emulator's --pty-link PATH, which is reopened) or, with --replay, a reply that differs;
+2 bad usage or configuration.
 """
 
 
@@ -173,7 +177,11 @@ def main(argv: list[str] | None = None) -> int:
         print(f"valter-gateway: {exc}", file=sys.stderr)
         return 2
     if not config.port:
-        print("valter-gateway: no port; give --port PORT or `port` in --config", file=sys.stderr)
+        print(
+            "valter-gateway: no port; give --port PORT or `port` in --config (without a "
+            "controller: --port pty://LINK, a pty of the gateway's own)",
+            file=sys.stderr,
+        )
         return 2
     problem = _output_problem(config)
     if problem:
@@ -219,6 +227,8 @@ def main(argv: list[str] | None = None) -> int:
         code = 1
     finally:
         loop.close()
+    if gateway.port.failure:  # a port refused for good (gateway.port): the reason, last
+        print(f"valter-gateway: {gateway.port.failure}", file=sys.stderr)
     if args.json_summary:
         print(json.dumps(gateway.summary()), flush=True)
     return code

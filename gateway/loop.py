@@ -89,7 +89,7 @@ class Gateway(Dispatch):
         self.times = LoopTimes.of(config.timing_log, config.realtime_priority, self.slack)
         self.port = PortKeeper(
             config, self.books, self.times.reader(self._on_data), self._port_opened,
-            self._port_lost, lambda: self._stop is None or self._stop.is_set(),
+            self._port_lost, lambda: self._stop is None or self._stop.is_set(), self.request_stop,
         )  # fmt: skip
         self._stop: asyncio.Event | None = None
         self._alter_ended: asyncio.Event | None = None
@@ -117,7 +117,8 @@ class Gateway(Dispatch):
 
     # --- life cycle ------------------------------------------------------------------
     async def run(self) -> int:
-        """Run until a signal, ``sessions`` or ``duration_s``; 0 on a clean stop."""
+        """Run until a signal, ``sessions`` or ``duration_s``; 0 on a clean stop, 1 when
+        the port was refused for good (gateway.port)."""
         from gateway.telemetry import Telemetry
         from valter.bus import open_session
 
@@ -152,7 +153,7 @@ class Gateway(Dispatch):
         finally:
             gc.enable()
             self._close()
-        return 0
+        return 1 if self.port.failure else 0
 
     async def _end_alter_on_exit(self) -> None:
         if self.session.alter is None or self.transport is None or not self.session.link.running:

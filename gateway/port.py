@@ -3,7 +3,10 @@
 :class:`PortKeeper` owns the :class:`gateway.transport.SerialTransport` of one gateway run.
 A port that cannot be opened (absent, refused) is retried after the backoff's delay, logged
 once per backoff step, not per retry; a port lost while open is reopened the same way,
-unless the gateway is stopping. The gateway is told when the port opened (it starts the
+unless the gateway is stopping. A :class:`valter.line.LineRefused`, at open or when lost
+(the port is locked by another process; a raw /dev/pts/N, whose number the next pty
+gets), is final: logged as an ERROR, kept in :attr:`PortKeeper.failure`, and the gateway
+is told to stop (it then exits 1). The gateway is told when the port opened (it starts the
 link) and when it was lost (the link and any ALTER session are gone with it)."""
 
 from __future__ import annotations
@@ -15,11 +18,13 @@ from collections.abc import Callable
 from gateway.bookkeeping import Bookkeeping
 from gateway.config import GatewayConfig
 from gateway.transport import Backoff, SerialTransport
+from valter.line import LineError, LineRefused
 
 
 class PortKeeper:
     """``reader(data, read_ns)`` gets what the port reads; ``opened()`` runs once the port
-    is open, ``lost(reason)`` when it was lost; ``stopping()`` says not to reopen."""
+    is open, ``lost(reason)`` when it was lost; ``stopping()`` says not to reopen;
+    ``stop(reason)`` ends the run when the port is refused for good."""
 
     def __init__(
         self,
@@ -29,11 +34,15 @@ class PortKeeper:
         opened: Callable[[], None],
         lost: Callable[[str], None],
         stopping: Callable[[], bool],
+        stop: Callable[[str], None],
     ) -> None:
         self.config = config
         self.books = books
         self.transport: SerialTransport | None = None
         self._reader, self._opened, self._lost, self._stopping = reader, opened, lost, stopping
+        self._stop = stop
+        #: why the port was refused for good (None while it is not)
+        self.failure: str | None = None
         self._backoff = Backoff(config.reopen_initial_s, config.reopen_max_s)
         self._loop: asyncio.AbstractEventLoop | None = None
         self._connecting: asyncio.Task | None = None
@@ -61,6 +70,9 @@ class PortKeeper:
                     self._loop, port, self.config.baud, self._reader, self._on_lost
                 )
                 break
+            except LineRefused as exc:
+                self._refused(str(exc))
+                return
             except OSError as exc:  # valter.line.LineError: absent or refused, may come back
                 self.books.count("port_open_failures")
                 delay, step = self._backoff.failed()
@@ -73,13 +85,22 @@ class PortKeeper:
         self.books.event("port", f"opened {port}")
         self._opened()
 
-    def _on_lost(self, reason: str) -> None:
+    def _on_lost(self, error: LineError) -> None:
         self.books.count("port_lost")
-        wait_s, step = self._backoff.lost()
-        if step:
-            msg = f"lost {self.config.port}: {reason}; reopening in {wait_s:g} s"
-            self.books.event("port", msg, logging.WARNING)
         self.transport = None
-        self._lost(reason)
-        if not self._stopping():
+        final = isinstance(error, LineRefused)
+        wait_s, step = self._backoff.lost()
+        if final:
+            self._refused(f"lost {self.config.port}: {error}")
+        elif step:
+            msg = f"lost {self.config.port}: {error}; reopening in {wait_s:g} s"
+            self.books.event("port", msg, logging.WARNING)
+        self._lost(str(error))
+        if not final and not self._stopping():
             self.open(self._loop, wait_s)
+
+    def _refused(self, reason: str) -> None:
+        self.failure = reason
+        self.books.count("port_refused")
+        self.books.event("port", reason, logging.ERROR)
+        self._stop(reason)

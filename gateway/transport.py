@@ -9,7 +9,8 @@ polled every ``poll_s`` (1 ms), never blocking.
 Writes go straight to the line; what the OS does not take at once (a full pty or socket
 buffer) is kept and written when the descriptor is writable. A read error, an EOF or a
 hangup (EIO from a pty whose other end closed, a vanished USB device) calls ``on_lost``
-once; the owner closes the transport and reopens the line after :class:`Backoff`'s wait.
+once with the :class:`~valter.line.LineError`; the owner closes the transport and reopens
+the line after :class:`Backoff`'s wait, unless it is a :class:`~valter.line.LineRefused`.
 """
 
 from __future__ import annotations
@@ -23,7 +24,7 @@ from valter.line import Line, LineError, open_line
 
 class SerialTransport:
     """One open line. ``on_data(data, read_ns)`` gets every chunk read with the
-    monotonic time (ns) the read returned; ``on_lost(reason)`` is called once.
+    monotonic time (ns) the read returned; ``on_lost(error)`` is called once.
 
     ValueError if ``port`` is not a line URL (:data:`valter.line.ALLOWED`);
     :class:`~valter.line.LineError` (an OSError) if it cannot be opened now."""
@@ -34,7 +35,7 @@ class SerialTransport:
         port: str,
         baud: int,
         on_data: Callable[[bytes, int], None],
-        on_lost: Callable[[str], None],
+        on_lost: Callable[[LineError], None],
         *,
         poll_s: float = 0.001,
     ) -> None:
@@ -57,7 +58,7 @@ class SerialTransport:
         try:
             data = self._read()
         except LineError as exc:
-            self._lost(str(exc))
+            self._lost(exc)
             return
         if data:
             self._on_data(data, now)
@@ -82,7 +83,7 @@ class SerialTransport:
         try:
             written = self._write(data)
         except LineError as exc:
-            self._lost(str(exc))
+            self._lost(exc)
             return
         if written < len(data):
             self._pending += data[written:]
@@ -95,10 +96,10 @@ class SerialTransport:
             self.loop.remove_writer(self.fd)
         self._write_now(data)
 
-    def _lost(self, reason: str) -> None:
+    def _lost(self, error: LineError) -> None:
         if not self._closed:
             self.close()
-            self._on_lost(reason)
+            self._on_lost(error)
 
     def close(self) -> None:
         if self._closed:

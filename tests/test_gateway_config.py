@@ -87,6 +87,12 @@ def test_cli_refuses_bad_config_with_exit_2(tmp_path):
     assert "max_age_ms = -1" in run.stderr and "allowed" in run.stderr
     missing = _cli()
     assert missing.returncode == 2 and "no port" in missing.stderr
+    # docs/gateway.md's table: `port` is required, empty (not given) is refused at start
+    # (outsider5 finding 10: it said "or empty for none"); the way without a controller
+    empty = _cli("--port", "")
+    assert empty.returncode == 2 and "no port" in empty.stderr and "pty://LINK" in empty.stderr
+    row = next(ln for ln in DOC.read_text().splitlines() if ln.startswith("| `port` `--port`"))
+    assert "required" in row and "empty for none" not in row
 
 
 def test_unwritable_recording_is_a_runtime_failure_exit_1(tmp_path):

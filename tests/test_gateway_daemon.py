@@ -30,6 +30,7 @@ from valter.bus import (
     status_key,
 )
 from valter.bus.payloads import UltrasoundSample
+from valter.line import LineRefused, open_line
 from valter.recording import read_recording
 
 
@@ -37,6 +38,8 @@ def test_wall_clock_session_recovery_shutdown_and_replay(rig):
     controller, _start, zport, record = rig
     timing = record.with_name("timing.jsonl")
     gateway = gateway_up(rig, "--max-age-ms", "2000", "--timing-log", str(timing))
+    with pytest.raises(LineRefused, match="another process holds it"):
+        open_line(str(controller.link_path))  # a second host on the gateway's port
     sensor = Sensor(zport)
     cycles = LatestSubscriber(sensor.session, cycle_key("puma"))
     time.sleep(0.5)  # the Zenoh link between the two sessions

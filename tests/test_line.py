@@ -1,6 +1,7 @@
 """valter.line from its docs: one Line interface, one class per URL kind, malformed URLs
-refused as usage errors, absent devices as LineError (an OSError) to retry, pty links that
-never replace a file the process did not create, and the backoff between reopen attempts."""
+refused as usage errors, absent devices as LineError (an OSError) to retry, devices opened
+exclusively and raw pty paths never reopened (LineRefused), pty links that never replace a
+file the process did not create, and the backoff between reopen attempts."""
 
 from __future__ import annotations
 
@@ -16,6 +17,7 @@ from valter.line import (
     ALLOWED,
     DeviceLine,
     LineError,
+    LineRefused,
     LoopLine,
     OutputLine,
     PtyLine,
@@ -97,6 +99,40 @@ def test_pty_and_its_slave_as_a_device_carry_bytes_both_ways_and_see_a_hangup() 
     finally:
         device.close()
         pty.close()
+
+
+def test_a_device_is_opened_exclusively_and_a_raw_pty_path_is_never_reopened(tmp_path) -> None:
+    """A second host on one port is refused (LineRefused), under any name of it; a raw
+    /dev/pts/N that is gone or hung up is refused, a link to a pty and a device path are
+    errors to retry (plain LineError)."""
+    pty = PtyLine()
+    link = tmp_path / "serial"
+    link.symlink_to(pty.path)
+    raw = open_line(pty.path)
+    with pytest.raises(LineRefused, match="another process holds it"):
+        open_line(str(link))
+    raw.close()
+    linked = open_line(str(link))  # free again
+    hung = PtyLine()
+    raw = open_line(hung.path)
+    try:
+        pty.close()
+        hung.close()
+        with pytest.raises(LineError) as info:
+            select.select([linked.fileno()], [], [], 1.0)
+            linked.read()
+        assert not isinstance(info.value, LineRefused)
+        with pytest.raises(LineRefused, match=r"pty number is reused.*--pty-link"):
+            select.select([raw.fileno()], [], [], 1.0)
+            raw.read()
+    finally:
+        linked.close()
+        raw.close()
+    with pytest.raises(LineRefused, match=r"/dev/pts/999999.*not retried.*--pty-link"):
+        open_line("/dev/pts/999999")
+    with pytest.raises(LineError) as info:
+        open_line(str(link))  # dangling now: the emulator may move it to a new pty
+    assert not isinstance(info.value, LineRefused)
 
 
 def test_loop_url_echoes_and_never_raises_on_write() -> None:

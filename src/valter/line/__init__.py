@@ -15,15 +15,16 @@ URL                             class                input
 ==============================  ===================  ===========================
 
 Opening a well-formed URL whose device is absent raises :class:`LineError` (an
-OSError), which the owner may retry with backoff. :class:`OutputLine` paces written
-bytes at the 8N1 byte time of a baud rate. The gateway's asyncio transport
-(gateway/transport.py) and the emulator's ports (emulator/ports.py) are adapters over
-this package.
+OSError), which the owner may retry with backoff; :class:`LineRefused` (one of them) says
+not to: a device another process holds locked, a raw pty path (/dev/pts/N) that is gone.
+:class:`OutputLine` paces written bytes at the 8N1 byte time of a baud rate. The
+gateway's asyncio transport (gateway/transport.py) and the emulator's ports
+(emulator/ports.py) are adapters over this package.
 """
 
 from __future__ import annotations
 
-from valter.line.base import READ_SIZE, Line, LineError
+from valter.line.base import READ_SIZE, Line, LineError, LineRefused
 from valter.line.pacing import OutputLine
 from valter.line.pty import PtyLine
 from valter.line.serial_lines import DeviceLine, LoopLine, Rfc2217Line, SocketLine
@@ -55,6 +56,7 @@ __all__ = [
     "DeviceLine",
     "Line",
     "LineError",
+    "LineRefused",
     "LineUrl",
     "LineUrlKind",
     "LoopLine",

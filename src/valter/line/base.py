@@ -14,6 +14,14 @@ class LineError(OSError):
     SerialException, an OSError). The owner may retry: a device may come back."""
 
 
+class LineRefused(LineError):
+    """A :class:`LineError` that opening the line again would not mend, or could mend
+    onto the wrong peer: the port is locked by another process (a second host on one
+    line), or it is a raw pty path (/dev/pts/N) that is gone, whose number the kernel
+    gives to the next pty opened. The owner stops instead of retrying; the message says
+    why and what to do."""
+
+
 class Line(ABC):
     """One open line (8N1, no flow control), read and written without blocking.
 

@@ -1,7 +1,12 @@
 """Lines opened through pyserial: devices (and the slave end of a pty), ``socket://``,
 ``rfc2217://`` and ``loop://``; one class per kind.
 
-All are 8N1 without flow control and ``timeout=0`` (reads never wait). Devices are read
+All are 8N1 without flow control and ``timeout=0`` (reads never wait). Devices are opened
+exclusively (pyserial's ``exclusive=True``: ``flock``, taken before the port is
+configured): a second process that locks it likewise (another gateway) is refused with
+:class:`~valter.line.base.LineRefused`. A raw pty slave path (/dev/pts/N, not a symlink
+to one) that cannot be opened or hangs up is refused too: its number goes to the next pty
+the kernel makes, so reopening it could reach another program. Devices are read
 and written on their raw descriptor with :func:`os.read` / :func:`os.write` (pyserial
 opens them ``O_NONBLOCK``; its own ``read`` adds a ``select`` and about 20 us of Python
 per call, which the gateway's reply path cannot spare, docs/gateway.md). ``socket://``
@@ -12,13 +17,15 @@ goes through pyserial (it sets its socket non-blocking and exposes ``fileno``);
 from __future__ import annotations
 
 import contextlib
+import errno
 import os
 import select
 from typing import Any, ClassVar
 
 import serial
 
-from valter.line.base import READ_SIZE, Line, LineError, write_descriptor
+from valter.line.base import READ_SIZE, Line, LineError, LineRefused, write_descriptor
+from valter.line.pty import PTS_DIR
 
 _SETTINGS: dict[str, Any] = {
     "bytesize": 8,
@@ -46,7 +53,11 @@ class _PyserialLine(Line):
         try:
             return serial.serial_for_url(self.url, baudrate=self.baud, **_SETTINGS, **self.options)
         except (serial.SerialException, OSError, ValueError) as exc:
-            raise LineError(f"cannot open {self.url}: {exc}") from None
+            raise self._open_error(exc) from None
+
+    def _open_error(self, exc: Exception) -> LineError:
+        """The error to raise when opening failed with ``exc``."""
+        return LineError(f"cannot open {self.url}: {exc}")
 
     def fileno(self) -> int | None:
         return None
@@ -76,12 +87,16 @@ class _PyserialLine(Line):
 
 
 class DeviceLine(_PyserialLine):
-    """A serial device or any tty path (the slave end of a pty), on its raw descriptor."""
+    """A serial device or any tty path (the slave end of a pty), on its raw descriptor,
+    locked against a second host."""
+
+    options: ClassVar[dict[str, Any]] = {"write_timeout": 0, "exclusive": True}
 
     def fileno(self) -> int:
         return self._fd
 
     def _open(self) -> serial.SerialBase:
+        self.raw_pty = is_raw_pty(self.url)
         ser = super()._open()
         fd = getattr(ser, "fd", None)
         if not isinstance(fd, int):
@@ -90,19 +105,52 @@ class DeviceLine(_PyserialLine):
         self._fd = fd
         return ser
 
+    def _open_error(self, exc: Exception) -> LineError:
+        if getattr(exc, "errno", None) in _BUSY:
+            return LineRefused(
+                f"cannot open {self.url}: another process holds it (locked); a second host "
+                "on one line would answer the same controller: stop that one first"
+            )
+        if self.raw_pty:
+            return LineRefused(f"cannot open {self.url}: {exc}; not retried: {PTY_REUSED}")
+        return super()._open_error(exc)
+
     def read(self, size: int = READ_SIZE) -> bytes:
         try:
             data = os.read(self._fd, size)
         except BlockingIOError:
             return b""
         except OSError as exc:  # EIO: a pty whose other end closed; a vanished USB device
-            raise LineError(f"read from {self.url}: {exc.strerror}") from None
+            raise self._lost(f"read from {self.url}: {exc.strerror}") from None
         if not data and _hung_up(self._fd):  # a tty with nothing waiting also reads b""
-            raise LineError(f"{self.url} hung up")
+            raise self._lost(f"{self.url} hung up")
         return data
 
     def write(self, data: bytes) -> int:
-        return write_descriptor(self._fd, data, self.url)
+        try:
+            return write_descriptor(self._fd, data, self.url)
+        except LineError as exc:
+            raise self._lost(str(exc)) from None
+
+    def _lost(self, what: str) -> LineError:
+        if self.raw_pty:
+            return LineRefused(f"{what}; not reopened: {PTY_REUSED}")
+        return LineError(what)
+
+
+#: why a raw pty path is never reopened, and what to give instead
+PTY_REUSED = (
+    "a pty number is reused (the kernel gives it to the next pty opened, which may be "
+    "another program's); give the emulator's --pty-link PATH, a link that moves to its "
+    "new pty, to have the line reopened"
+)
+#: errno of a port another process holds: flock's EWOULDBLOCK (EAGAIN), TIOCEXCL's EBUSY
+_BUSY = (errno.EAGAIN, errno.EWOULDBLOCK, errno.EBUSY)
+
+
+def is_raw_pty(path: str) -> bool:
+    """Whether ``path`` names a pty slave itself (/dev/pts/N), not a symlink to one."""
+    return not os.path.islink(path) and os.path.realpath(path).startswith(PTS_DIR)
 
 
 class SocketLine(_PyserialLine):

@@ -66,12 +66,16 @@ def _host_port(url: str) -> str:
 
 @dataclass(frozen=True)
 class LineUrlKind:
-    """The :mod:`valter.schema` kind of a line URL (``empty_ok``: "" means none given)."""
+    """The :mod:`valter.schema` kind of a line URL (``empty_ok``: "" means not given yet,
+    as a config file may leave it to a flag; a program that needs a line still refuses to
+    run without one)."""
 
     empty_ok: bool = False
 
     def describe(self) -> str:
-        return ALLOWED + (", or empty for none" if self.empty_ok else "")
+        return ALLOWED + (
+            "; required (empty, not given, is refused at start)" if self.empty_ok else ""
+        )
 
     def checker(self) -> Callable[[Any], str | None]:
         empty_ok = self.empty_ok
