@@ -3,11 +3,12 @@
 :class:`PortKeeper` owns the :class:`gateway.transport.SerialTransport` of one gateway run.
 A port that cannot be opened (absent, refused) is retried after the backoff's delay, logged
 once per backoff step, not per retry; a port lost while open is reopened the same way,
-unless the gateway is stopping. A :class:`valter.line.LineRefused`, at open or when lost
-(the port is locked by another process; a raw /dev/pts/N, whose number the next pty
-gets), is final: logged as an ERROR, kept in :attr:`PortKeeper.failure`, and the gateway
-is told to stop (it then exits 1). The gateway is told when the port opened (it starts the
-link) and when it was lost (the link and any ALTER session are gone with it)."""
+unless the gateway is stopping (the loss is then only logged, at INFO). A
+:class:`valter.line.LineRefused`, at open or when lost (the port is locked by another
+process; a raw /dev/pts/N, whose number the next pty gets), is final: logged as an ERROR,
+kept in :attr:`PortKeeper.failure`, and the gateway is told to stop (it then exits 1). The
+gateway is told when the port opened (it starts the link) and when it was lost (the link
+and any ALTER session are gone with it)."""
 
 from __future__ import annotations
 
@@ -88,16 +89,20 @@ class PortKeeper:
     def _on_lost(self, error: LineError) -> None:
         self.books.count("port_lost")
         self.transport = None
-        final = isinstance(error, LineRefused)
+        lost = f"lost {self.config.port}: {error}"
+        if self._stopping():  # the controller closing after the gateway's stop: no news
+            self.books.event("port", f"{lost} (stopping: not reopened)")
+            self._lost(str(error))
+            return
+        if isinstance(error, LineRefused):
+            self._refused(lost)
+            self._lost(str(error))
+            return
         wait_s, step = self._backoff.lost()
-        if final:
-            self._refused(f"lost {self.config.port}: {error}")
-        elif step:
-            msg = f"lost {self.config.port}: {error}; reopening in {wait_s:g} s"
-            self.books.event("port", msg, logging.WARNING)
+        if step:
+            self.books.event("port", f"{lost}; reopening in {wait_s:g} s", logging.WARNING)
         self._lost(str(error))
-        if not final and not self._stopping():
-            self.open(self._loop, wait_s)
+        self.open(self._loop, wait_s)
 
     def _refused(self, reason: str) -> None:
         self.failure = reason

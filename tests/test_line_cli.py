@@ -2,14 +2,14 @@
 URL is a usage error (exit 2, one line), an absent port is retried with backoff and
 logged once per backoff step, ``loop://`` does not spin, and ``--pty-link`` never
 replaces a file the emulator did not create. Outsider5 finding 4 (docs/gateway.md,
-"Bad and absent ports", "Loss and reopen"): a port another process holds is refused at
-open, and a raw /dev/pts/N that hangs up ends the gateway (exit 1, the reason last)."""
+"One host per port"): a port another process holds is refused at open (exit 1, the
+reason last); the raw /dev/pts/N hang-up that ends the run the same way is
+tests/test_gateway_port.py."""
 
 from __future__ import annotations
 
 import subprocess
 import sys
-import time
 
 import pytest
 
@@ -17,15 +17,14 @@ from valter.bus import free_port
 from valter.line import PtyLine, open_line
 
 
-def _argv(port: str, *extra: str) -> list[str]:
-    return [
-        sys.executable, "-m", "gateway.cli", "--port", port,
-        "--listen", f"tcp/127.0.0.1:{free_port()}", *extra,
-    ]  # fmt: skip
-
-
 def _gateway(port: str, *extra: str, timeout: float = 60) -> subprocess.CompletedProcess:
-    return subprocess.run(_argv(port, *extra), capture_output=True, text=True, timeout=timeout)
+    return subprocess.run(
+        [
+            sys.executable, "-m", "gateway.cli", "--port", port,
+            "--listen", f"tcp/127.0.0.1:{free_port()}", *extra,
+        ],
+        capture_output=True, text=True, timeout=timeout,
+    )  # fmt: skip
 
 
 @pytest.mark.parametrize("url", ["bogus://x", "socket://localhost:notaport", "rfc2217://:1"])
@@ -62,26 +61,6 @@ def test_a_port_another_process_holds_is_refused_at_open() -> None:
     last = run.stderr.strip().splitlines()[-1]
     assert last.startswith("valter-gateway: ") and "Traceback" not in run.stderr
     assert pty.path in last and "another process holds it" in last
-
-
-def test_a_raw_pty_that_hangs_up_ends_the_gateway_saying_why() -> None:
-    pty = PtyLine()
-    gateway = subprocess.Popen(
-        _argv(pty.path, "--duration-s", "60", "--reopen-max-s", "0.2"),
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-    )  # fmt: skip
-    try:
-        end = time.monotonic() + 30
-        while not pty.read() and time.monotonic() < end:  # its STRT: the port is open
-            time.sleep(0.05)
-    finally:
-        pty.close()  # the emulator went away; its pty number is free for the next one
-    _out, err = gateway.communicate(timeout=30)
-    assert gateway.returncode == 1, err[-2000:]
-    last = err.strip().splitlines()[-1]
-    assert last.startswith(f"valter-gateway: lost {pty.path}: ")
-    assert "pty number is reused" in last and "--pty-link" in last
-    assert "reopening" not in err
 
 
 def test_loop_url_does_not_spin() -> None:
