@@ -91,7 +91,7 @@ class PortKeeper:
         self.transport = None
         lost = f"lost {self.config.port}: {error}"
         if self._stopping():  # the controller closing after the gateway's stop: no news
-            self.books.event("port", f"{lost} (stopping: not reopened)")
+            self.books.event("port", f"{lost} (the gateway is stopping)")
             self._lost(str(error))
             return
         if isinstance(error, LineRefused):
