@@ -142,7 +142,12 @@ class SampleGate:
             self.reject(source, "malformed", f"schema {schema}; allowed {allowed}")
             return None
         if sample.robot != self.robot or f"ultrasound/{sample.id}" != source:
-            self.reject(source, "unknown_source", f"payload names {sample.robot}/{sample.id}")
+            self.reject(
+                source, "unknown_source",
+                f"payload names robot {sample.robot!r}, id {sample.id!r} on key "
+                f"{message.key!r}; allowed: robot {self.robot!r}, kind 'ultrasound', the id "
+                "of its key",
+            )  # fmt: skip
             return None
         if not sample.echo:
             return self._refuse(source, sample, "no_echo", "no surface echo")
@@ -222,10 +227,14 @@ class SampleGate:
             return None
         age_ns = now_ns - m.mono_ns
         if age_ns > max_age_ns:
-            self.reject(m.key, "stale", f"{age_ns / 1e6:.1f} ms old")
+            self.reject(self.source_of(m.key), "stale", f"{age_ns / 1e6:.1f} ms old")
             return None
         if age_ns < -FUTURE_TOLERANCE_NS:
-            self.reject(m.key, "future", f"mono_ns {-age_ns / 1e6:.1f} ms ahead of the receiver")
+            self.reject(
+                self.source_of(m.key),
+                "future",
+                f"mono_ns {-age_ns / 1e6:.1f} ms ahead of the receiver",
+            )
             if self.latest is m:
                 self.latest = None
             return None
