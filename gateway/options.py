@@ -29,8 +29,8 @@ class LineOptions:
 
     port: str = spec(
         LineUrlKind(empty_ok=True),
-        "serial port of the controller: /dev/ttyUSB0, a pty path, socket://HOST:PORT or "
-        "rfc2217://HOST:PORT",
+        "serial port of the controller: /dev/ttyUSB0, the emulator's --pty-link path (a raw "
+        "/dev/pts/N that hangs up is not reopened), socket://HOST:PORT or rfc2217://HOST:PORT",
         default="",
         metavar="PORT",
     )
