@@ -1,7 +1,10 @@
 """Issue 11 defects 4 and 10 as the user meets them on the command line: a malformed port
 URL is a usage error (exit 2, one line), an absent port is retried with backoff and
 logged once per backoff step, ``loop://`` does not spin, and ``--pty-link`` never
-replaces a file the emulator did not create."""
+replaces a file the emulator did not create. Outsider5 finding 4 (docs/gateway.md,
+"One host per port"): a port another process holds is refused at open (exit 1, the
+reason last); the raw /dev/pts/N hang-up that ends the run the same way is
+tests/test_gateway_port.py."""
 
 from __future__ import annotations
 
@@ -11,6 +14,7 @@ import sys
 import pytest
 
 from valter.bus import free_port
+from valter.line import PtyLine, open_line
 
 
 def _gateway(port: str, *extra: str, timeout: float = 60) -> subprocess.CompletedProcess:
@@ -43,6 +47,20 @@ def test_absent_port_is_retried_with_backoff_logged_once_per_step(tmp_path) -> N
     # waits 0.05, 0.1, 0.2, 0.4, then 0.4 s unlogged: about 9 attempts, 4 log lines
     assert 1 <= len(tries) <= 5, run.stderr
     assert "retrying in 0.4 s" in tries[-1]
+
+
+def test_a_port_another_process_holds_is_refused_at_open() -> None:
+    pty = PtyLine()
+    held = open_line(pty.path)  # the first host
+    try:
+        run = _gateway(pty.path, "--duration-s", "30")
+    finally:
+        held.close()
+        pty.close()
+    assert run.returncode == 1, run.stderr[-2000:]
+    last = run.stderr.strip().splitlines()[-1]
+    assert last.startswith("valter-gateway: ") and "Traceback" not in run.stderr
+    assert pty.path in last and "another process holds it" in last
 
 
 def test_loop_url_does_not_spin() -> None:
