@@ -38,6 +38,7 @@ from __future__ import annotations
 
 import json
 import os
+import socket
 import subprocess
 import sys
 import tempfile
@@ -152,6 +153,18 @@ def cpu_split() -> tuple[list[str], set[int] | None]:
     return ["--cpus", ",".join(map(str, sorted(mine)))], rest
 
 
+def _wait_listening(port: int, proc: subprocess.Popen, timeout_s: float = 20.0) -> None:
+    """Until the gateway's Zenoh listener on 127.0.0.1:``port`` takes a connection."""
+    end = time.monotonic() + timeout_s
+    while time.monotonic() < end and proc.poll() is None:
+        try:
+            socket.create_connection(("127.0.0.1", port), 0.2).close()
+            return
+        except OSError:
+            time.sleep(0.05)
+    raise RuntimeError(f"the gateway did not listen on port {port} within {timeout_s:g} s")
+
+
 def run_one(tmp: Path, baud: int, cycle_s: float, paced: bool, seconds: float, rt: list[str]):
     """One run: the suite's controller against valter-gateway; returns (controller view,
     gateway summary, attribution summary)."""
@@ -195,6 +208,7 @@ def run_one(tmp: Path, baud: int, cycle_s: float, paced: bool, seconds: float, r
             text=True,
         )
         procs.append(gw)
+        _wait_listening(zport, gw)  # a publisher started before the listener may never link
         procs.append(
             subprocess.Popen(
                 [*PUBLISHER, str(zport)], env=with_repo_on_path(), preexec_fn=elsewhere
@@ -217,6 +231,11 @@ def run_one(tmp: Path, baud: int, cycle_s: float, paced: bool, seconds: float, r
         out, _ = gw.communicate(timeout=30)
         lines = [x for x in out.splitlines() if x.startswith("{")]
         summary = json.loads(lines[-1]) if lines else {}
+        if not summary.get("samples_accepted"):
+            raise RuntimeError(
+                f"{baud} baud run invalid: the gateway accepted no samples ({view['cycles']} "
+                "cycles before it ended ALTER for want of data); the publisher did not reach it"
+            )
         found, scheduling = attribution(role, tmp / f"timing{baud}.jsonl")
         view["monitors"] = scheduling
         view["stalls_by_cpu"] = {cpu: s.count for cpu, s in role.stalls.summary_by_cpu().items()}
