@@ -135,6 +135,24 @@ def test_a_paused_monitor_does_not_wake_and_counts_no_gap():
         monitor.stop()
 
 
+def test_monitors_reach_every_cpu_asked_for_when_the_starting_thread_is_narrowed():
+    """A controller kept off the gateway's CPU narrows its own thread's affinity before it
+    starts the monitors (bench controller_view with BENCH_GATEWAY_CPUS): the monitor of
+    each CPU asked for must still be pinned to it, not refused and left on the caller's
+    CPU, where it would watch the wrong vCPU."""
+    cpus = set(os.sched_getaffinity(0))
+    before = os.sched_getaffinity(0)
+    os.sched_setaffinity(0, {min(cpus)})
+    try:
+        with CpuStallMonitors(threshold_s=0.02, period_s=0.001, cpus=cpus) as monitors:
+            time.sleep(0.05)
+            pinned = {m.cpu: os.sched_getaffinity(m._thread.native_id) for m in monitors.monitors}
+    finally:
+        os.sched_setaffinity(0, before)
+    assert pinned == {c: {c} for c in cpus}
+    assert "refused" not in monitors.scheduling, monitors.scheduling
+
+
 def test_one_monitor_pinned_to_each_cpu_each_sees_a_gil_hold():
     """CpuStallMonitors: one thread per allowed CPU, each pinned to it, each stall tagged
     with its CPU; a C call holding the GIL stalls all of them."""

@@ -160,14 +160,18 @@ class StallMonitor:
         self.stop()
 
     def _place(self) -> None:
-        """Pin and prioritise the calling (monitor) thread as asked (valter.realtime.apply,
-        each part on its own, so a refused CPU still leaves the priority); never raises."""
+        """Pin and prioritise the calling (monitor) thread as asked, each part on its own,
+        so a refused CPU still leaves the priority; never raises."""
         from valter import realtime
 
         done = []
         if self.cpu is not None:
+            # Straight to the kernel, not realtime.apply: that checks the CPU against the
+            # creating thread's affinity, which a controller kept off the gateway's CPU has
+            # narrowed; the monitor must still reach the CPU it watches (the kernel allows
+            # any CPU of the process's cpuset).
             try:
-                realtime.apply(0, (self.cpu,))
+                os.sched_setaffinity(0, {self.cpu})
                 done.append(f"CPU {self.cpu}")
             except OSError as exc:
                 done.append(f"CPU {self.cpu} refused ({exc.strerror or exc})")
