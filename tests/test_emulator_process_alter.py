@@ -11,6 +11,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from tests.alter_locations import LOCATIONS
 from tests.test_emulator_process_startup import (
     B,
     Emulator,
@@ -173,7 +174,8 @@ def test_a_host_that_leaves_after_alter_end_does_not_stall_the_program(tmp_path)
         emulator.stop()
 
 
-ALTER_THEN_MOVE = """\
+ALTER_THEN_MOVE = (
+    """\
 .PROGRAM t()
     ALTON 3
     MOVES b
@@ -181,11 +183,9 @@ ALTER_THEN_MOVE = """\
     SPEED 20 ALWAYS
     MOVES a
 .END
-.LOCATIONS
-a 596.30 -150.05 657.45 90 0 0
-b 646.30 -150.05 657.45 90 0 0
-.END
 """
+    + LOCATIONS
+)
 
 
 def test_an_arm_error_under_alter_sends_error_alter_end_and_report(tmp_path):

@@ -22,6 +22,7 @@ from pathlib import Path
 
 import serial
 
+from tests.alter_locations import LOCATIONS
 from valter.protocol import (
     AlterData,
     CycleRequest,
@@ -38,16 +39,16 @@ from valter.protocol.timing import budget
 EMULATOR = [sys.executable, "-m", "emulator.cli"]
 READY = (596.303, -150.05, 657.446, 90.0, 0.0, 0.0)  # the tool point at READY_JOINTS_DEG
 
-ALTER_PROGRAM = """\
+ALTER_PROGRAM = (
+    """\
 .PROGRAM t()
 {speed}    ALTON {mode}
     MOVES b
     ALTOFF
 .END
-.LOCATIONS
-b 646.30 -150.05 657.45 90 0 0
-.END
 """
+    + LOCATIONS
+)
 B = (646.30, -150.05, 657.45, 90.0, 0.0, 0.0)
 
 

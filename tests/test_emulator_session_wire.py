@@ -8,10 +8,12 @@ from collections.abc import Callable
 
 from emulator.controller import Controller
 from emulator.session import ControllerSession
+from tests.alter_locations import LOCATIONS
 from valter import protocol
 from valter.kinematics import Puma560
 
-PROGRAM = """\
+PROGRAM = (
+    """\
 .PROGRAM t()
     SPEED 20 ALWAYS
     ALTON {mode}
@@ -19,11 +21,9 @@ PROGRAM = """\
     ALTOFF
     MOVES a
 .END
-.LOCATIONS
-a 596.30 -150.05 657.45 90 0 0
-b 646.30 -150.05 657.45 90 0 0
-.END
 """
+    + LOCATIONS
+)
 CYCLE = 0.028
 
 

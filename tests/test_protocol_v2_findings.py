@@ -8,15 +8,10 @@ from __future__ import annotations
 
 import pytest
 
+from tests.alter_locations import LOCATIONS
 from tests.paced_pair import PacedPair
 from valter import protocol
 
-LOCATIONS = """\
-.LOCATIONS
-a 596.30 -150.05 657.45 90 0 0
-b 646.30 -150.05 657.45 90 0 0
-.END
-"""
 ONE = ".PROGRAM t()\n    SPEED 20 ALWAYS\n    ALTON 3\n    MOVES b\n    ALTOFF\n.END\n" + LOCATIONS
 BACK_TO_BACK = (
     ".PROGRAM t()\n    SPEED 50 ALWAYS\n"
