@@ -16,17 +16,8 @@ import time
 from gateway.bookkeeping import Bookkeeping
 from gateway.config import GatewayConfig
 from gateway.reply import ReplyPath
-from gateway.session import (
-    ControllerReport,
-    Ended,
-    HostSession,
-    LinkNotice,
-    LocationUpdate,
-    NoticeKind,
-    Request,
-    Started,
-)
-from valter.protocol import CycleRequest, Link
+from gateway.session import HostSession, LinkNotice, NoticeKind, Started
+from valter.protocol import AlterEnd, CycleRequest, Error, Link, LocationReport
 from valter.protocol.timing import budget
 
 
@@ -81,21 +72,21 @@ class Dispatch:
 
     def _handle_one(self, ev: object, read_ns: int) -> None:
         books = self.books
-        if isinstance(ev, Request):
-            self.on_request(ev.request, read_ns)
+        if isinstance(ev, CycleRequest):
+            self.on_request(ev, read_ns)
         elif isinstance(ev, Started):
             self._on_started(ev)
-        elif isinstance(ev, LocationUpdate):
+        elif isinstance(ev, LocationReport):
             self._on_location(ev)
-        elif isinstance(ev, Ended):
-            books.message("/alter/end", ev.end)
-            self.drop_session(f"controller ended ALTER ({ev.end.reason.name})")
-        elif isinstance(ev, ControllerReport):
-            books.message("/alter/error", ev.error)
-            books.stats.controller.on_error(ev.error.code, ev.error.arg)
+        elif isinstance(ev, AlterEnd):
+            books.message("/alter/end", ev)
+            self.drop_session(f"controller ended ALTER ({ev.reason.name})")
+        elif isinstance(ev, Error):
+            books.message("/alter/error", ev)
+            books.stats.controller.on_error(ev.code, ev.arg)
             books.event(
                 "controller_error",
-                f"{ev.error.code.name} arg {ev.error.arg} at cycle {ev.error.cycle}",
+                f"{ev.code.name} arg {ev.arg} at cycle {ev.cycle}",
                 logging.WARNING,
             )
         elif isinstance(ev, LinkNotice):
@@ -133,9 +124,9 @@ class Dispatch:
                 logging.WARNING,
             )
 
-    def _on_location(self, ev: LocationUpdate) -> None:
-        self.books.message("/alter/location", ev.report)
-        corrector = self.path.on_location(ev.report)
+    def _on_location(self, report: LocationReport) -> None:
+        self.books.message("/alter/location", report)
+        corrector = self.path.on_location(report)
         if corrector is not None:
             cycle_us = self.path.start.cycle_us if self.path.start else None
             self.books.watchdog.begin(self.books.session_time(time.monotonic_ns(), cycle_us))

@@ -1,9 +1,9 @@
 """The host side of protocols/val2-alter.md: a thin adapter over the shared sans-I/O
 :class:`~valter.protocol.link.Link` and :class:`~valter.protocol.alter_session.AlterSession`.
 
-:class:`HostSession` turns link events into typed application events (:class:`Started`,
-:class:`Request`, :class:`LocationUpdate`, :class:`Ended`, :class:`ControllerReport`,
-:class:`LinkNotice`) and sends the host's messages (ALTER_DATA, ALTER_END, ERROR
+:class:`HostSession` turns link events into application events (:data:`SessionEvent`:
+:class:`Started`, :class:`LinkNotice`, and the controller's CYCLE_REQUEST, LOCATION_REPORT,
+ALTER_END and ERROR messages as decoded) and sends the host's messages (ALTER_DATA, ALTER_END, ERROR
 HOST_FAULT, ERROR VERSION). The cycle rules are the session machine's, the same object the
 controller uses, so the host knows before the controller does whether a reply will be on
 time (``replies_late`` counts the ones that will not). No I/O: the
@@ -32,34 +32,6 @@ class Started:
     unreachable: tuple[str, ...] = ()
 
 
-@dataclass(frozen=True, slots=True)
-class Request:
-    """A CYCLE_REQUEST of the active session."""
-
-    request: protocol.CycleRequest
-
-
-@dataclass(frozen=True, slots=True)
-class LocationUpdate:
-    """A LOCATION_REPORT: the controller's full location."""
-
-    report: protocol.LocationReport
-
-
-@dataclass(frozen=True, slots=True)
-class Ended:
-    """The controller ended ALTER (``end.reason``)."""
-
-    end: protocol.AlterEnd
-
-
-@dataclass(frozen=True, slots=True)
-class ControllerReport:
-    """An ERROR message from the controller."""
-
-    error: protocol.Error
-
-
 class NoticeKind(StrEnum):
     UP = "up"
     RESTARTED = "restarted"
@@ -77,7 +49,19 @@ class LinkNotice:
     detail: str = ""
 
 
-SessionEvent = Started | Request | LocationUpdate | Ended | ControllerReport | LinkNotice
+#: What :class:`HostSession` reports: a session :class:`Started`, :class:`LinkNotice` news,
+#: or a message from the controller, passed on as decoded: a CYCLE_REQUEST of the active
+#: session (one outside a session is counted and dropped), a LOCATION_REPORT (the
+#: controller's full location), an ALTER_END (the controller ended ALTER, ``reason``) or
+#: an ERROR.
+SessionEvent = (
+    Started
+    | protocol.CycleRequest
+    | protocol.LocationReport
+    | protocol.AlterEnd
+    | protocol.Error
+    | LinkNotice
+)
 
 
 @dataclass
@@ -234,18 +218,18 @@ class HostSession:
             machine.requested(cycle)
             alter.last_cycle = msg.cycle
             alter.requests += 1
-            out.append(Request(msg))
+            out.append(msg)
         elif isinstance(msg, protocol.AlterStart):
             self._start(msg, out)
         elif isinstance(msg, protocol.LocationReport):
-            out.append(LocationUpdate(msg))
+            out.append(msg)
         elif isinstance(msg, protocol.AlterEnd):
             self.alter = None
             self._count("alter_ended")
-            out.append(Ended(msg))
+            out.append(msg)
         elif isinstance(msg, protocol.Error):
             self._count("controller_errors")
-            out.append(ControllerReport(msg))
+            out.append(msg)
         else:  # MSG-4: a host-only type from the controller; not answered (MSG-3)
             self._count("bad_messages")
             out.append(LinkNotice(NoticeKind.BAD_MESSAGE, f"{msg.TYPE.name} from the controller"))

@@ -8,7 +8,7 @@ import pytest
 
 from gateway.config import build_config
 from gateway.loop import Gateway
-from gateway.session import LinkNotice, NoticeKind, Request, Started
+from gateway.session import LinkNotice, NoticeKind, Started
 from valter.protocol import AlterMode, AlterStart, CycleRequest
 
 
@@ -26,7 +26,7 @@ def test_an_event_that_raises_is_counted_and_the_rest_of_the_read_is_handled(gat
         raise MemoryError("a hostile input")
 
     gateway.on_request = broken
-    gateway.handle([Request(CycleRequest(3)), LinkNotice(NoticeKind.UP, "")], 0)
+    gateway.handle([CycleRequest(3), LinkNotice(NoticeKind.UP, "")], 0)
     assert gateway.books.counters["event_errors"] == 1
     assert gateway.books.counters["link_up"] == 1  # the event after it was still handled
 

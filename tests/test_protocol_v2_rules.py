@@ -269,12 +269,10 @@ def test_strt_during_start_up_is_answered_with_stack_again() -> None:  # LNK-3
 
 
 def test_reserved_status_bits_are_ignored_by_the_host() -> None:  # MSG-6
-    from gateway.session import Request
-
     host, controller = host_on_link()
     deliver(controller, host, protocol.AlterStart(protocol.AlterMode.CUMULATIVE).encode())
     events = deliver(controller, host, protocol.CycleRequest(0, protocol.Status(0x81)).encode())
-    request = next(e for e in events if isinstance(e, Request)).request
+    request = next(e for e in events if isinstance(e, protocol.CycleRequest))
     assert request.status & protocol.Status.MOVING and int(request.status) == 0x81
 
 
