@@ -2,12 +2,12 @@
 :class:`~valter.protocol.link.Link` and :class:`~valter.protocol.alter_session.AlterSession`.
 
 :class:`HostSession` turns link events into application events (:data:`SessionEvent`:
-:class:`Started`, :class:`LinkNotice`, and the controller's CYCLE_REQUEST, LOCATION_REPORT,
-ALTER_END and ERROR messages as decoded) and sends the host's messages (ALTER_DATA, ALTER_END, ERROR
-HOST_FAULT, ERROR VERSION). The cycle rules are the session machine's, the same object the
-controller uses, so the host knows before the controller does whether a reply will be on
-time (``replies_late`` counts the ones that will not). No I/O: the
-daemon feeds it bytes and writes what :meth:`HostSession.data_to_send` returns.
+:class:`Started`, :class:`LinkNotice`, and the controller's CYCLE_REQUEST,
+LOCATION_REPORT, ALTER_END and ERROR messages as decoded) and sends the host's messages
+(ALTER_DATA, ALTER_END, ERROR HOST_FAULT, ERROR VERSION). The cycle rules are the session
+machine's, the same object the controller uses, so the host knows before the controller
+does whether a reply will be on time (``replies_late`` counts the ones that will not). No
+I/O: the daemon feeds it bytes and writes what :meth:`HostSession.data_to_send` returns.
 """
 
 from __future__ import annotations
