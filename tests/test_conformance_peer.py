@@ -7,10 +7,10 @@ from __future__ import annotations
 import os
 import time
 
-from valter.conformance.line import Line
+from valter.conformance.line import Line, Rx, Tx
 from valter.conformance.peer import Delivered, Peer
 from valter.protocol import Link, LinkUp, MessageReceived
-from valter.protocol.ddcmp import ControlFrame, ControlType, NakReason
+from valter.protocol.ddcmp import ControlFrame, ControlType, DataFrame, Framer, NakReason
 
 
 class Reference:
@@ -99,3 +99,80 @@ def test_the_suites_station_and_the_reference_link_interoperate(tmp_path):
     finally:
         os.close(ref.fd)
         line.close()
+
+
+class ClockLine:
+    """A line on a clock the test moves (the timers' logic, free of the VM's pauses): what
+    the station writes is kept, what the test queues is received at the next poll."""
+
+    byte_s = 10 / 9600
+
+    def __init__(self) -> None:
+        self.t = 100.0
+        self.written: list[bytes] = []
+        self.incoming: list[Rx] = []
+
+    def now(self) -> float:
+        return self.t
+
+    def send(self, data: bytes) -> Tx:
+        self.written.append(bytes(data))
+        return Tx(self.t + len(data) * self.byte_s)
+
+    def poll(self, timeout: float) -> list[Rx]:
+        self.t += timeout
+        out, self.incoming = self.incoming, []
+        return out
+
+
+def running_peer() -> tuple[Peer, ClockLine]:
+    line = ClockLine()
+    peer = Peer(line, ack_delay=0.02)  # type: ignore[arg-type]
+    peer.state = "running"
+    line.incoming.append(Rx(DataFrame(num=1, resp=0, data=b"\x12"), line.t, line.t))
+    assert [x for x in peer.poll(0.0) if isinstance(x, Delivered)]
+    line.written.clear()
+    return peer, line
+
+
+def frames(line: ClockLine) -> list:
+    return Framer().feed(b"".join(line.written))
+
+
+def acks(line: ClockLine) -> list[ControlFrame]:
+    return [f for f in frames(line) if isinstance(f, ControlFrame) and f.type is ControlType.ACK]
+
+
+def run_until(peer: Peer, line: ClockLine, t: float) -> None:
+    while line.t < t - 1e-9:
+        peer.poll(min(0.001, t - line.t))
+
+
+def test_an_ack_due_just_before_the_next_request_waits_for_the_request_to_carry_it():
+    """LNK-11: at 9600 baud an ACK takes 8.33 ms of line, more than the 8.2 ms a cycle's
+    request leaves free; an ACK falling due less than W(ACK) before the station's next
+    data message is not sent (the message carries RESP); one falling due earlier is."""
+    for lead_s, separate in ((0.004, False), (0.015, True)):
+        peer, line = running_peer()
+        t0 = line.t
+        peer.data_due = t0 + 0.02 + lead_s  # the ACK falls due at t0 + 20 ms
+        run_until(peer, line, peer.data_due)
+        assert len(acks(line)) == int(separate), lead_s
+        peer.send(b"\x12")
+        run_until(peer, line, t0 + 0.2)
+        assert len(acks(line)) == int(separate), lead_s  # the held one never went
+        assert frames(line)[-1].resp == 1  # the request carried it
+
+
+def test_a_held_ack_still_goes_when_no_data_message_follows():
+    """The hold is bounded: if the data message it waited for does not go (or the request
+    was overdue already, after a stall), the ACK goes W(ACK) after it was due."""
+    for due_after_s in (0.022, 0.005):
+        peer, line = running_peer()
+        t0 = line.t
+        peer.data_due = t0 + due_after_s
+        run_until(peer, line, t0 + 0.02 + 8 * line.byte_s - 0.0005)
+        if due_after_s > 0.02:
+            assert not acks(line)
+        run_until(peer, line, t0 + 0.2)
+        assert len(acks(line)) == 1

@@ -95,6 +95,7 @@ class ControllerRole(ControllerVerdicts, ControllerProbes, Suite):
         boundary = now + max(t, np.ceil((clear - now) / t) * t)
         for i in range(count):
             cycle = (first + i) & 0xFFFF
+            self.peer.data_due = boundary
             self._wait_until(boundary)
             if s.host_end is not None:
                 break

@@ -23,6 +23,7 @@ from valter.protocol.ddcmp import (
     FrameError,
     NakReason,
 )
+from valter.protocol.timing import CONTROL_BYTES
 
 
 def ahead(a: int, b: int) -> int:
@@ -82,6 +83,10 @@ class Peer:
         self.log = PeerLog()
         self.state = "halted"
         self.hold_acks = False  # no separate ACKs (the REP check)
+        #: when this station's next data message goes (the controller's next request),
+        #: if known: a separate ACK falling due less than W(ACK) before it waits for it
+        #: (LNK-11); the owner sets it before each wait and sending clears it
+        self.data_due: float | None = None
         self.rep_enabled = True
         #: called with each in-sequence data frame before it is accepted; False: treat it
         #: as received with a bad data CRC (not accepted, NAK reason 2)
@@ -137,7 +142,7 @@ class Peer:
         wire = DataFrame(num=self.n, resp=self.r, data=payload).encode()
         if corrupt:
             wire = wire[:9] + bytes((wire[9] ^ 0x01,)) + wire[10:]
-        self._ack_due = None
+        self._ack_due = self.data_due = None
         return self.line.send(wire)
 
     def resend(self, num: int) -> Tx:
@@ -178,9 +183,16 @@ class Peer:
             self.control(ControlFrame(kind, qsync=True, select=True))
             self._start_due = now + self.start_timeout
         if self._ack_due is not None and now >= self._ack_due:
-            self._ack_due = None
-            if self.running and not self.hold_acks:
-                self.ack()
+            ack_wire = CONTROL_BYTES * self.line.byte_s
+            if self.data_due is not None and self.data_due < now + ack_wire:
+                # LNK-11: the message carries the acknowledgement by the time the ACK's last
+                # byte would have crossed, and the ACK would take line the message needs
+                # (after a stall, a late request would queue behind it)
+                self._ack_due, self.data_due = max(now, self.data_due) + ack_wire, None
+            else:
+                self._ack_due = None
+                if self.running and not self.hold_acks:
+                    self.ack()
         if self._rep_due is not None and now >= self._rep_due:
             if self.running and self.unacked and self.rep_enabled:
                 self.control(ControlFrame(ControlType.REP, num=self.n))
