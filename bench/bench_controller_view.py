@@ -8,7 +8,9 @@ request's last byte to the reply's first byte and to its last byte, and counts e
 (reply's last byte after the boundary it is applied at, less the 1 ms guard) by cause:
 ``host stall`` (this machine paused: the stall monitors, one pinned to each CPU
 (valter.stall.CpuStallMonitors), saw gaps of 1.5 ms or more lasting at least the
-lateness), ``controller late`` (the suite's own request went out late), ``gateway`` (none
+lateness, counting from the first request of a run of late requests: the controller's
+own stalls and the backlog they leave on its paced line), ``controller late`` (the
+suite's own request went out late by more than those stalls explain), ``gateway`` (none
 of those). The gateway's own figures (request read to reply written, its misses by class)
 stand beside them as a diagnostic.
 
@@ -363,7 +365,9 @@ def run(quick: bool) -> str:
     )
     causes = (
         "\n\nCauses: host_stall (the monitors were stalled at least the excess over 1 ms, or "
-        "a miss's lateness), controller_late (the suite's request went out over 2 ms late), "
+        "a miss's lateness, counting the stalls that made the controller's request late, "
+        "back to the first of a run of late requests), controller_late (the suite's request "
+        "went out over 2 ms later than those stalls explain), "
         "else the largest part of the window: gateway_busy (the request's last byte came "
         "while the gateway's loop ran a callback), gateway_wake (from then to its read: the "
         "pty's hand-over and the loop's wake-up), gateway_reply (read to reply written), "

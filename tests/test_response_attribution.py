@@ -11,6 +11,7 @@ from valter.response_attribution import (
     Window,
     attribute,
     attribute_all,
+    late_run_starts,
     overlap,
     summarize,
 )
@@ -137,6 +138,42 @@ def test_misses_by_cause():
     assert attribute(window(None), whole, [], BYTE_9600).miss_cause == "host_stall"
 
 
+def test_a_request_a_stall_of_the_controller_made_late_is_a_host_stall_miss():
+    """A request that went out late because the controller itself stalled: its lateness,
+    covered by the stall, is the machine's, not the controller's."""
+    stall = [(T0 - 18 * MS, T0 - 5 * MS)]  # 13 ms, after the boundary (T0 - 20 ms)
+    a = attribute(window(0.5, late_ms=3.0, request_late_ms=12.0), stall, [], BYTE_9600)
+    assert a.miss_cause == "host_stall"
+    # a 1 ms stall covers 1 of the 12 ms, less than the reply's 3 ms lateness: the rest
+    # is the controller's own
+    short = [(T0 - 18 * MS, T0 - 17 * MS)]
+    a = attribute(window(0.5, late_ms=3.0, request_late_ms=12.0), short, [], BYTE_9600)
+    assert a.miss_cause == "controller_late"
+
+
+def test_requests_queued_behind_a_stalled_one_are_late_because_of_that_stall():
+    """After a stall the controller's next requests queue behind the late one on the
+    paced line (no stall in their own windows): each is traced back, through the run of
+    late requests, to the stall that began it. A request after an on-time one is not."""
+    t, byte = 0.028, BYTE_9600
+    wire = 19 * byte
+    stall = (T0 - 7 * MS, T0 + 27 * MS)  # 34 ms, from 7 ms before boundary 0
+    lates = [27.6 * MS, 19.4 * MS, 11.2 * MS, 0.0, 3.0 * MS]
+    windows = []
+    for k, late in enumerate(lates):
+        boundary = T0 + k * t
+        last = boundary + wire + late
+        first = last + 0.3 * MS
+        # the reply lands 1 ms after its due time, as a reply 1 ms short of its budget would
+        windows.append(Window(k, boundary, last, first, first + 21 * byte, first + 20 * byte, late))
+    assert late_run_starts([w.boundary for w in windows], lates) == [
+        T0, T0, T0, T0 + 3 * t, T0 + 4 * t,
+    ]  # fmt: skip
+    found = attribute_all(windows, [stall], [], byte)
+    assert [a.miss_cause for a in found[:3]] == ["host_stall"] * 3
+    assert found[4].miss_cause == "controller_late"  # its run began after the stall
+
+
 def test_a_stall_while_the_gateway_ran_never_excuses_it():
     """The reviewer's case: the loop busy for 1 ms, then reading and replying inside a
     stall of another CPU; the gateway made progress, so the time is its own."""
@@ -171,3 +208,18 @@ def test_summary_over_all_cycles_and_over_those_no_stall_overlapped():
     assert s.over_limit == {"host_stall": 1, "controller_read": 1}
     assert s.misses == {}
     assert s.parts_ms["gateway_reply"]["p50"] == pytest.approx(0.2)
+
+
+def test_the_suites_stalled_time_counts_a_pause_seen_on_every_cpu_once():
+    """valter.conformance's verdicts excuse a miss by the stalled time in its window; a VM
+    pause that both CPUs' monitors saw is one pause, not twice its length."""
+    from types import SimpleNamespace
+
+    from valter.conformance.suite import Suite
+    from valter.stall import Stall
+
+    ns = 1_000_000
+    both = [Stall(10 * ns, 30 * ns, 0), Stall(11 * ns, 31 * ns, 1)]
+    monitors = SimpleNamespace(stalls_between=lambda lo, hi: both)
+    stalled = Suite.stall_time(SimpleNamespace(stalls=monitors), 0.0, 0.1)  # type: ignore[arg-type]
+    assert stalled == pytest.approx(0.021)

@@ -32,8 +32,13 @@ one cause, the first that applies:
    byte at least its lateness; for a missing reply, stalled time from the request to the
    due time that left the host less than the limit to answer in. Limit: the spans are the
    union over all CPUs, so a stall of a CPU the host was not on still counts.
+   The controller's own stalls count too, for the part of its request's lateness they
+   cover: the stalled time from :data:`LOOKBACK_S` before the boundary of the first
+   cycle of the run of late requests that ends at this one (:func:`late_run_starts`: a
+   request queued behind the controller's earlier late frames is late because they were)
+   to the request's last byte.
 2. ``controller_late`` (misses only): the controller sent its request more than
-   :data:`REQUEST_SLACK_S` after it planned to.
+   :data:`REQUEST_SLACK_S` after it planned to, by more than its stalls explain.
 3. otherwise the largest part of the window (for a missing reply: ``no_reply``).
 
 Stall spans are (start, end) pairs in seconds; a frame is (first, last[, kind]): the line
@@ -53,6 +58,11 @@ import numpy as np
 LIMIT_S = 0.001
 #: the controller's own request later than this (s): a miss is "controller_late"
 REQUEST_SLACK_S = 0.002
+#: a request later than this (s) continues a run of late requests (:func:`late_run_starts`)
+RUN_LATE_S = 0.0005
+#: how long before a run's first boundary (s) a stall can have delayed its request (the
+#: controller's wake-up for the boundary; valter.conformance.controller_verdicts too)
+LOOKBACK_S = 0.005
 #: two frames are back to back on the line when the second's first byte is stamped
 #: within this (s) of one byte time after the first's last byte
 CHAIN_TOLERANCE_S = 1e-6
@@ -192,6 +202,18 @@ def waiting_stalled(stalls: Spans, w: Window, host: HostTimes | None, end: float
     return wake + (stalls.overlap(after, end) if end > after else 0.0)
 
 
+def late_run_starts(boundaries: Sequence[float], request_lates: Sequence[float]) -> list[float]:
+    """For each cycle (in order), the boundary (s) of the first cycle of the run of
+    consecutive cycles whose requests went out more than :data:`RUN_LATE_S` late that
+    ends at it; its own boundary when its request was on time."""
+    out: list[float] = []
+    start: float | None = None
+    for boundary, late in zip(boundaries, request_lates, strict=True):
+        start = (boundary if start is None else start) if late > RUN_LATE_S else None
+        out.append(boundary if start is None else start)
+    return out
+
+
 def attribute(
     w: Window,
     stalls: Spans | Sequence[tuple[float, float]],
@@ -201,20 +223,25 @@ def attribute(
     limit_s: float = LIMIT_S,
     *,
     lasts: Sequence[float] | None = None,
+    run_start: float | None = None,
 ) -> Attribution:
     """Attribute one cycle (module docstring). ``stalls``: stall spans; ``frames``
     every frame the controller received, sorted by last byte (``lasts``: their last-byte
-    times, computed if not given)."""
+    times, computed if not given); ``run_start``: :func:`late_run_starts`'s value for the
+    cycle (default: its own boundary)."""
     lasts = [f[1] for f in frames] if lasts is None else lasts
     if not isinstance(stalls, Spans):
         stalls = Spans(stalls)
+    start = (w.boundary if run_start is None else run_start) - LOOKBACK_S
+    own = min(w.request_late_s, stalls.overlap(start, w.request_last))
+    controller_late = w.request_late_s - own > REQUEST_SLACK_S
     if w.reply_first is None:
         stalled = stalls.overlap(w.request_last, w.due)
         cause = (
             "host_stall"
             if stalled >= (w.due - w.request_last) - limit_s
             else "controller_late"
-            if w.request_late_s > REQUEST_SLACK_S
+            if controller_late
             else "no_reply"
         )
         return Attribution(w.cycle, None, stalled, {}, None, cause)
@@ -231,9 +258,9 @@ def attribute(
     if w.miss:
         assert w.reply_last is not None
         late = w.reply_last - w.due
-        if waiting_stalled(stalls, w, host, w.reply_last) >= late:
+        if waiting_stalled(stalls, w, host, w.reply_last) + own >= late:
             miss_cause = "host_stall"
-        elif w.request_late_s > REQUEST_SLACK_S:
+        elif controller_late:
             miss_cause = "controller_late"
         else:
             miss_cause = largest
@@ -254,10 +281,17 @@ def attribute_all(
     stall_spans = Spans(stalls)
     frame_spans = sorted(frames, key=lambda f: f[1])
     lasts = [f[1] for f in frame_spans]
+    windows = list(windows)
+    starts = late_run_starts([w.boundary for w in windows], [w.request_late_s for w in windows])
     out = []
     for i, w in enumerate(windows):
         times = None if host is None else host.get(i)
-        out.append(attribute(w, stall_spans, frame_spans, byte_s, times, limit_s, lasts=lasts))
+        out.append(
+            attribute(
+                w, stall_spans, frame_spans, byte_s, times, limit_s, lasts=lasts,
+                run_start=starts[i],
+            )
+        )  # fmt: skip
     return out
 
 

@@ -12,8 +12,7 @@ import numpy as np
 from valter.conformance.controller_records import Session
 from valter.conformance.report import Verdict
 from valter.protocol.timing import CONTROLLER_GUARD_S
-
-REQUEST_SLACK_S = 0.002  # the suite's own request later than this: "controller late"
+from valter.response_attribution import LOOKBACK_S, REQUEST_SLACK_S, late_run_starts
 
 
 @dataclass
@@ -54,7 +53,11 @@ class ControllerVerdicts:
         b = self.budget
         for s in sessions:
             total = np.zeros(6)
-            for c in s.cycles:
+            starts = late_run_starts(
+                [c.boundary for c in s.cycles],
+                [c.req_last - (c.boundary + b.request_wire_s) for c in s.cycles],
+            )
+            for c, run_start in zip(s.cycles, starts, strict=True):
                 due = c.boundary + lead * t - guard
                 ok = [r for r in c.replies if r[2] <= due]
                 for msg, first, last in c.replies:
@@ -77,10 +80,12 @@ class ControllerVerdicts:
                 # lateness past the due time (a missing reply: a whole cycle at least)
                 late_s = c.replies[0][2] - due if c.replies else t
                 request_late_s = c.req_last - (c.boundary + b.request_wire_s)
-                stalled_s = self.stall_time(c.boundary - 0.005, due + late_s)
+                # from the first late request of the run: a request queued behind the
+                # suite's earlier late frames is late because they were
+                stalled_s = self.stall_time(run_start - LOOKBACK_S, due + late_s)
                 if stalled_s >= late_s:
                     causes["host_stall"].append(f"cycle {c.cycle}")
-                elif request_late_s > REQUEST_SLACK_S:
+                elif request_late_s - min(request_late_s, stalled_s) > REQUEST_SLACK_S:
                     causes["controller_late"].append(f"cycle {c.cycle}")
                 else:
                     late = (

@@ -13,6 +13,7 @@ from valter.conformance.report import CheckResult, Report, Verdict
 from valter.conformance.rules import area, checks_of, informational, rule, title
 from valter.protocol.ddcmp import ControlFrame, ControlType
 from valter.protocol.messages import Message, MessageError, decode
+from valter.response_attribution import overlap
 from valter.stall import StallMonitor
 
 AREAS = ("link", "session", "timing")
@@ -138,10 +139,8 @@ class Suite:
         """How long (s) this machine was stalled during [t0, t1]: a lateness longer than
         that is not explained by the stalls."""
         lo, hi = int(t0 * 1e9), int(t1 * 1e9)
-        return sum(
-            (min(s.end_ns, hi) - max(s.start_ns, lo)) / 1e9
-            for s in self.stalls.stalls_between(lo, hi)
-        )
+        spans = [(s.start_ns / 1e9, s.end_ns / 1e9) for s in self.stalls.stalls_between(lo, hi)]
+        return overlap(spans, t0, t1)  # a pause seen by every CPU's monitor counts once
 
     def check_rate(self) -> None:
         """PHY-2: the device at the suite's rate, judged on what came (:func:`rate_note`);
