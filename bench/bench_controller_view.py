@@ -110,9 +110,13 @@ def unwrapped(cycles: Iterable[int]) -> Iterator[int]:
         yield count
 
 
-def attribution(role, timing_log: Path) -> tuple[Summary, str]:
+def attribution(
+    role, timing_log: Path, gateway_cpus: set[int] | None = None
+) -> tuple[Summary, str]:
     """The attribution of every cycle of ``role``'s session (valter.response_attribution)
-    with the gateway's timing log; returns the summary and the stall monitors' scheduling."""
+    with the gateway's timing log (``gateway_cpus``: the CPUs it is pinned to, whose
+    monitors' stalls excuse it while it ran); returns the summary and the stall monitors'
+    scheduling."""
     from gateway.timing_log import read_timing_log
     from valter.protocol.timing import CONTROLLER_GUARD_S
 
@@ -132,10 +136,14 @@ def attribution(role, timing_log: Path) -> tuple[Summary, str]:
         windows.append(Window(c.cycle, c.boundary, c.req_last, *reply, due, late))
         if n in by_cycle:
             host[len(windows) - 1] = by_cycle[n]
-    stalls = [(s.start_ns / 1e9, s.end_ns / 1e9) for s in role.stalls.stalls()]
+    all_stalls = role.stalls.stalls()
+    stalls = [(s.start_ns / 1e9, s.end_ns / 1e9) for s in all_stalls]
+    own = None
+    if gateway_cpus is not None:
+        own = [(s.start_ns / 1e9, s.end_ns / 1e9) for s in all_stalls if s.cpu in gateway_cpus]
     frames = [(r.first, r.last, _kind(r.message)) for r in role.inbox]
     frames += [(r.first, r.last, _kind(r.item)) for r in role.controls]
-    found = attribute_all(windows, stalls, frames, role.line.byte_s, host)
+    found = attribute_all(windows, stalls, frames, role.line.byte_s, host, own_cpu_stalls=own)
     return summarize(found), role.stalls.scheduling
 
 
@@ -238,7 +246,8 @@ def run_one(tmp: Path, baud: int, cycle_s: float, paced: bool, seconds: float, r
                 f"{baud} baud run invalid: the gateway accepted no samples ({view['cycles']} "
                 "cycles before it ended ALTER for want of data); the publisher did not reach it"
             )
-        found, scheduling = attribution(role, tmp / f"timing{baud}.jsonl")
+        gateway_cpus = None if rest is None else before - rest
+        found, scheduling = attribution(role, tmp / f"timing{baud}.jsonl", gateway_cpus)
         view["monitors"] = scheduling
         view["stalls_by_cpu"] = {cpu: s.count for cpu, s in role.stalls.summary_by_cpu().items()}
         return view, summary, found
@@ -366,7 +375,9 @@ def run(quick: bool) -> str:
     causes = (
         "\n\nCauses: host_stall (the monitors were stalled at least the excess over 1 ms, or "
         "a miss's lateness, counting the stalls that made the controller's request late, "
-        "back to the first of a run of late requests), controller_late (the suite's request "
+        "back to the first of a run of late requests, and a wait behind the previous reply "
+        "when that was a stall's miss; with the gateway pinned, its own CPU's stalls count "
+        "while it ran), controller_late (the suite's request "
         "went out over 2 ms later than those stalls explain), "
         "else the largest part of the window: gateway_busy (the request's last byte came "
         "while the gateway's loop ran a callback), gateway_wake (from then to its read: the "

@@ -174,6 +174,42 @@ def test_requests_queued_behind_a_stalled_one_are_late_because_of_that_stall():
     assert found[4].miss_cause == "controller_late"  # its run began after the stall
 
 
+def test_a_stall_of_the_cpu_the_host_is_pinned_to_excuses_it_while_it_ran():
+    """The request came while the gateway's loop was busy for 6 ms, 5.7 of them with its own
+    CPU taken away: with the host pinned to that CPU the miss is the stall's; with the
+    stall known only as some CPU's (not pinned), the time is the host's own."""
+    busy = HostTimes(T0 + 6.0 * MS, T0 + 6.1 * MS, T0 + 6.3 * MS, "drain")
+    stall = [(T0 + 0.2 * MS, T0 + 5.9 * MS)]
+    w = window(6.5, late_ms=3.0)
+    assert attribute(w, stall, [], BYTE_9600, busy).miss_cause == "gateway_busy"
+    pinned = attribute(w, stall, [], BYTE_9600, busy, own_cpu=Spans(stall))
+    assert pinned.miss_cause == "host_stall" and pinned.cause == "host_stall"
+    found = attribute_all([w], stall, [], BYTE_9600, {0: busy}, own_cpu_stalls=stall)
+    assert found[0].miss_cause == "host_stall"
+
+
+def test_a_reply_queued_behind_a_reply_a_stall_made_late_is_the_stalls_too():
+    """At 9600 baud replies (21 bytes) are longer than requests (19): replies to a backlog
+    of requests queue behind one another. A miss waiting behind the previous cycle's
+    reply, itself put down to a stall, is the stall's when the wait covers its lateness;
+    behind a reply late for no stall it keeps its own cause."""
+    byte = BYTE_9600
+    first0 = T0 + 0.5 * MS
+    last0 = first0 + 20 * byte
+    w0 = Window(1, T0 - 20 * MS, T0, first0, last0, last0 - 4 * MS)  # 4 ms late
+    t1 = last0 - 10 * MS  # the next request's last byte, while reply 0 still crossed
+    first1 = last0 + byte  # queued right behind it
+    w1 = Window(2, t1 - 20 * MS, t1, first1, first1 + 20 * byte, first1 + 20 * byte - 5 * MS)
+    frames = [(first0, last0, "AlterData")]
+    hosts = {0: host(-5, 0.1, 0.3), 1: HostTimes(t1 - 5 * MS, t1 + 0.1 * MS, t1 + 0.3 * MS)}
+    stall = [(T0 + 1 * MS, T0 + 6 * MS)]  # while reply 0 was written and crossing
+    found = attribute_all([w0, w1], stall, frames, byte, hosts)
+    assert [a.miss_cause for a in found] == ["host_stall", "host_stall"]
+    assert found[1].behind == "AlterData"
+    found = attribute_all([w0, w1], [], frames, byte, hosts)
+    assert found[1].miss_cause == "frame_ahead"
+
+
 def test_a_stall_while_the_gateway_ran_never_excuses_it():
     """The reviewer's case: the loop busy for 1 ms, then reading and replying inside a
     stall of another CPU; the gateway made progress, so the time is its own."""

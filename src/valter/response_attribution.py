@@ -27,7 +27,9 @@ one cause, the first that applies:
    was waiting to run: with host times, only while it was to wake and read the request
    (``gateway_wake``) and after its reply was written (``frame_ahead``,
    ``controller_read``); a stall while its loop was running (``gateway_busy``,
-   ``gateway_reply``) never excuses it (it made progress: the time is its own). Without
+   ``gateway_reply``) does not excuse it (it made progress: the time is its own), unless
+   it was the stall of a CPU the host is pinned to (``own_cpu_stalls``: that CPU was
+   taken away while the host ran on it, under monitors of higher priority). Without
    host times, the whole window. For a miss, the same stalled time up to the reply's last
    byte at least its lateness; for a missing reply, stalled time from the request to the
    due time that left the host less than the limit to answer in. Limit: the spans are the
@@ -37,6 +39,10 @@ one cause, the first that applies:
    cycle of the run of late requests that ends at this one (:func:`late_run_starts`: a
    request queued behind the controller's earlier late frames is late because they were)
    to the request's last byte.
+   A miss whose reply waited on the line behind the previous cycle's reply, itself a
+   miss put down to a stall, is one too, when the stalls and that wait cover its
+   lateness: at 9600 baud a reply (21.9 ms) is longer than a request (19.8 ms), so the
+   replies to a backlog of requests drained after a stall queue behind one another.
 2. ``controller_late`` (misses only): the controller sent its request more than
    :data:`REQUEST_SLACK_S` after it planned to, by more than its stalls explain.
 3. otherwise the largest part of the window (for a missing reply: ``no_reply``).
@@ -191,15 +197,23 @@ def parts_of(w: Window, host: HostTimes | None, ahead_s: float) -> dict[str, flo
     }
 
 
-def waiting_stalled(stalls: Spans, w: Window, host: HostTimes | None, end: float) -> float:
+def waiting_stalled(
+    stalls: Spans, w: Window, host: HostTimes | None, end: float, own_cpu: Spans | None = None
+) -> float:
     """Stalled time (s) from the request's last byte to ``end`` in the parts where the host
-    was waiting to run (module docstring, cause 1)."""
+    was waiting to run, and (``own_cpu``: the stalls of the CPUs the host is pinned to)
+    where it ran (module docstring, cause 1)."""
     if host is None:
         return stalls.overlap(w.request_last, end)
     wake_from = max(w.request_last, host.idle)
     wake = stalls.overlap(wake_from, host.read) if host.read > wake_from else 0.0
     after = max(host.written, w.request_last)
-    return wake + (stalls.overlap(after, end) if end > after else 0.0)
+    total = wake + (stalls.overlap(after, end) if end > after else 0.0)
+    if own_cpu is not None:
+        busy_to = min(max(host.idle, w.request_last), host.read)
+        total += own_cpu.overlap(w.request_last, busy_to) if busy_to > w.request_last else 0.0
+        total += own_cpu.overlap(host.read, min(host.written, end)) if end > host.read else 0.0
+    return total
 
 
 def late_run_starts(boundaries: Sequence[float], request_lates: Sequence[float]) -> list[float]:
@@ -224,11 +238,15 @@ def attribute(
     *,
     lasts: Sequence[float] | None = None,
     run_start: float | None = None,
+    own_cpu: Spans | None = None,
+    behind_stalled_reply: bool = False,
 ) -> Attribution:
     """Attribute one cycle (module docstring). ``stalls``: stall spans; ``frames``
     every frame the controller received, sorted by last byte (``lasts``: their last-byte
     times, computed if not given); ``run_start``: :func:`late_run_starts`'s value for the
-    cycle (default: its own boundary)."""
+    cycle (default: its own boundary); ``own_cpu``: the stalls of the CPUs the host is
+    pinned to; ``behind_stalled_reply``: the previous cycle's reply was a miss put down to
+    a stall."""
     lasts = [f[1] for f in frames] if lasts is None else lasts
     if not isinstance(stalls, Spans):
         stalls = Spans(stalls)
@@ -253,12 +271,15 @@ def attribute(
     largest = max(parts, key=parts.__getitem__)
     cause = miss_cause = None
     if response > limit_s:
-        excused = waiting_stalled(stalls, w, host, w.reply_first)
+        excused = waiting_stalled(stalls, w, host, w.reply_first, own_cpu)
         cause = "host_stall" if excused >= response - limit_s else largest
     if w.miss:
         assert w.reply_last is not None
         late = w.reply_last - w.due
-        if waiting_stalled(stalls, w, host, w.reply_last) + own >= late:
+        stalled_for = waiting_stalled(stalls, w, host, w.reply_last, own_cpu) + own
+        if behind_stalled_reply and ahead_kind:
+            stalled_for += parts["frame_ahead"]
+        if stalled_for >= late:
             miss_cause = "host_stall"
         elif controller_late:
             miss_cause = "controller_late"
@@ -275,21 +296,32 @@ def attribute_all(
     byte_s: float,
     host: dict[int, HostTimes] | None = None,
     limit_s: float = LIMIT_S,
+    own_cpu_stalls: Iterable[tuple[float, float]] | None = None,
 ) -> list[Attribution]:
-    """:func:`attribute` for every window; ``host`` maps a window's index in
-    ``windows`` to the host's times of that cycle (missing: unknown)."""
+    """:func:`attribute` for every window, in order; ``host`` maps a window's index in
+    ``windows`` to the host's times of that cycle (missing: unknown); ``own_cpu_stalls``:
+    the stalls of the CPUs the host is pinned to (None: not pinned)."""
     stall_spans = Spans(stalls)
+    own_cpu = None if own_cpu_stalls is None else Spans(own_cpu_stalls)
     frame_spans = sorted(frames, key=lambda f: f[1])
     lasts = [f[1] for f in frame_spans]
     windows = list(windows)
     starts = late_run_starts([w.boundary for w in windows], [w.request_late_s for w in windows])
-    out = []
+    out: list[Attribution] = []
     for i, w in enumerate(windows):
         times = None if host is None else host.get(i)
+        before = windows[i - 1] if i else None
+        behind = (
+            before is not None
+            and out[-1].miss_cause == "host_stall"
+            and before.reply_last is not None
+            and w.reply_first is not None
+            and abs(before.reply_last + byte_s - w.reply_first) <= CHAIN_TOLERANCE_S
+        )
         out.append(
             attribute(
                 w, stall_spans, frame_spans, byte_s, times, limit_s, lasts=lasts,
-                run_start=starts[i],
+                run_start=starts[i], own_cpu=own_cpu, behind_stalled_reply=behind,
             )
         )  # fmt: skip
     return out
