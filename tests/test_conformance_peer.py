@@ -109,6 +109,7 @@ class ClockLine:
 
     def __init__(self) -> None:
         self.t = 100.0
+        self.free_at = 0.0  # the line idle
         self.written: list[bytes] = []
         self.incoming: list[Rx] = []
 
@@ -162,6 +163,18 @@ def test_an_ack_due_just_before_the_next_request_waits_for_the_request_to_carry_
         run_until(peer, line, t0 + 0.2)
         assert len(acks(line)) == int(separate), lead_s  # the held one never went
         assert frames(line)[-1].resp == 1  # the request carried it
+
+
+def test_no_ack_is_held_while_the_line_is_busy():
+    """LNK-11 holds an ACK only for a message with nothing queued ahead of it: behind a
+    frame in flight the message would carry the acknowledgement a whole message later than
+    the ACK, which TIM-8's REP timer does not allow for."""
+    peer, line = running_peer()
+    t0 = line.t
+    peer.data_due = t0 + 0.024
+    line.free_at = t0 + 0.03  # a long frame still crossing
+    run_until(peer, line, peer.data_due)
+    assert len(acks(line)) == 1
 
 
 def test_a_held_ack_still_goes_when_no_data_message_follows():

@@ -120,6 +120,11 @@ class Line:
         self._pump_tx(self.now())
         return tx
 
+    @property
+    def free_at(self) -> float:
+        """When the last byte queued so far is off the line (s; in the past: idle)."""
+        return self._tx_cursor
+
     def _pump_tx(self, now: float) -> None:
         tx, byte_s = self._tx, self.byte_s
         while tx:

@@ -184,11 +184,11 @@ class Peer:
             self._start_due = now + self.start_timeout
         if self._ack_due is not None and now >= self._ack_due:
             ack_wire = CONTROL_BYTES * self.line.byte_s
-            if self.data_due is not None and self.data_due < now + ack_wire:
-                # LNK-11: the message carries the acknowledgement by the time the ACK's last
-                # byte would have crossed, and the ACK would take line the message needs
-                # (after a stall, a late request would queue behind it)
-                self._ack_due, self.data_due = max(now, self.data_due) + ack_wire, None
+            due = self.data_due
+            if due is not None and due < now + ack_wire and self.line.free_at <= max(now, due):
+                # LNK-11: the message, with nothing queued ahead of it, carries the
+                # acknowledgement, and the ACK would take line the message needs
+                self._ack_due, self.data_due = max(now, due) + ack_wire, None
             else:
                 self._ack_due = None
                 if self.running and not self.hold_acks:
