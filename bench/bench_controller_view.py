@@ -57,6 +57,7 @@ from bench.gateway_rig import (
     with_repo_on_path,
 )
 from bench.pty_floor import round_trips
+from valter.protocol import Cycles
 from valter.response_attribution import (
     HOST_PARTS,
     HostTimes,
@@ -106,7 +107,7 @@ def unwrapped(cycles: Iterable[int]) -> Iterator[int]:
     65,536 apart."""
     count = None
     for cycle in cycles:
-        count = cycle if count is None else count + ((cycle - count + 0x8000) & 0xFFFF) - 0x8000
+        count = cycle if count is None else Cycles.unwrap(cycle, count)
         yield count
 
 
@@ -131,16 +132,16 @@ def attribution(
     for n, c in zip(unwrapped(c.cycle for c in cycles), cycles, strict=True):
         first = c.replies[0] if c.replies else None
         due = c.boundary + b.reply_lead * t - CONTROLLER_GUARD_S
-        late = c.req_last - (c.boundary + b.request_wire_s)
         reply = (first[1], first[2]) if first else (None, None)
+        late = c.request_late_s(b.request_wire_s)
         windows.append(Window(c.cycle, c.boundary, c.req_last, *reply, due, late))
         if n in by_cycle:
             host[len(windows) - 1] = by_cycle[n]
-    all_stalls = role.stalls.stalls()
-    stalls = [(s.start_ns / 1e9, s.end_ns / 1e9) for s in all_stalls]
+    all_stalls = [(s.start_ns / 1e9, s.end_ns / 1e9, s.cpu) for s in role.stalls.stalls()]
+    stalls = [(a, b) for a, b, _ in all_stalls]
     own = None
     if gateway_cpus is not None:
-        own = [(s.start_ns / 1e9, s.end_ns / 1e9) for s in all_stalls if s.cpu in gateway_cpus]
+        own = [(a, b) for a, b, cpu in all_stalls if cpu in gateway_cpus]
     frames = [(r.first, r.last, _kind(r.message)) for r in role.inbox]
     frames += [(r.first, r.last, _kind(r.item)) for r in role.controls]
     found = attribute_all(windows, stalls, frames, role.line.byte_s, host, own_cpu_stalls=own)

@@ -40,7 +40,7 @@ from gateway.reply import ReplyPath
 from gateway.safety import measurement_of
 from valter.bus.codec import SchemaError, decode
 from valter.bus.payloads import UltrasoundEcho, UltrasoundSample
-from valter.protocol import AlterStart, CycleRequest, LocationReport
+from valter.protocol import AlterStart, CycleRequest, Cycles, LocationReport
 from valter.protocol.describe import message_from_fields
 from valter.recording import RecordedMessage, read_recording
 
@@ -102,7 +102,7 @@ class _Joints:
 
 def _not_after(cycle: int, last: int) -> bool:
     """``cycle`` is ``last`` or before it, on the 16-bit cycle counter."""
-    return (last - cycle) & 0xFFFF < 0x8000
+    return 0 <= last - Cycles.unwrap(cycle, last) < Cycles.WIRE // 2
 
 
 def in_reply_order(messages: list[RecordedMessage]) -> list[RecordedMessage]:

@@ -154,6 +154,12 @@ class Spans:
         return overlap(self.spans, t0, t1, first)
 
 
+def back_to_back(last: float, first: float, byte_s: float) -> bool:
+    """Whether a frame whose first byte is stamped ``first`` follows, on the paced line, one
+    whose last byte is stamped ``last`` without a gap (s; ``byte_s``: one byte's time)."""
+    return abs(last + byte_s - first) <= CHAIN_TOLERANCE_S
+
+
 def frame_ahead(
     frames: Sequence[tuple], lasts: Sequence[float], reply_first: float, byte_s: float,
     free_from: float,
@@ -166,11 +172,11 @@ def frame_ahead(
     if byte_s <= 0:
         return 0.0, ""
     i = bisect.bisect_left(lasts, reply_first - CHAIN_TOLERANCE_S) - 1
-    if i < 0 or abs(lasts[i] + byte_s - reply_first) > CHAIN_TOLERANCE_S:
+    if i < 0 or not back_to_back(lasts[i], reply_first, byte_s):
         return 0.0, ""
     kind = str(frames[i][2]) if len(frames[i]) > 2 else ""
     start = frames[i][0]
-    while i > 0 and abs(lasts[i - 1] + byte_s - frames[i][0]) <= CHAIN_TOLERANCE_S:
+    while i > 0 and back_to_back(lasts[i - 1], frames[i][0], byte_s):
         i -= 1
         start = frames[i][0]
     return max(0.0, reply_first - max(free_from, start - byte_s)), kind
@@ -316,7 +322,7 @@ def attribute_all(
             and out[-1].miss_cause == "host_stall"
             and before.reply_last is not None
             and w.reply_first is not None
-            and abs(before.reply_last + byte_s - w.reply_first) <= CHAIN_TOLERANCE_S
+            and back_to_back(before.reply_last, w.reply_first, byte_s)
         )
         out.append(
             attribute(

@@ -26,6 +26,11 @@ class Cycle:
         assert self.req is not None
         return self.req.last
 
+    def request_late_s(self, request_wire_s: float) -> float:
+        """How much later (s) the request's last byte was on the line than planned: at the
+        boundary plus the request's wire time ``request_wire_s``."""
+        return self.req_last - (self.boundary + request_wire_s)
+
 
 @dataclass
 class Session:

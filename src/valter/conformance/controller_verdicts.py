@@ -53,11 +53,9 @@ class ControllerVerdicts:
         b = self.budget
         for s in sessions:
             total = np.zeros(6)
-            starts = late_run_starts(
-                [c.boundary for c in s.cycles],
-                [c.req_last - (c.boundary + b.request_wire_s) for c in s.cycles],
-            )
-            for c, run_start in zip(s.cycles, starts, strict=True):
+            lates = [c.request_late_s(b.request_wire_s) for c in s.cycles]
+            starts = late_run_starts([c.boundary for c in s.cycles], lates)
+            for c, request_late_s, run_start in zip(s.cycles, lates, starts, strict=True):
                 due = c.boundary + lead * t - guard
                 ok = [r for r in c.replies if r[2] <= due]
                 for msg, first, last in c.replies:
@@ -79,7 +77,6 @@ class ControllerVerdicts:
                     continue
                 # lateness past the due time (a missing reply: a whole cycle at least)
                 late_s = c.replies[0][2] - due if c.replies else t
-                request_late_s = c.req_last - (c.boundary + b.request_wire_s)
                 # from the first late request of the run: a request queued behind the
                 # suite's earlier late frames is late because they were
                 stalled_s = self.stall_time(run_start - LOOKBACK_S, due + late_s)
