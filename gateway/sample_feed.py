@@ -7,11 +7,12 @@ that window's start, the cut-off (:meth:`SampleFeed.arm_cutoff`, after each repl
 request is answered with the latest sample checked by then
 (:meth:`gateway.intake.SampleIntake.latest_valid`): a sample that arrives after the cut-off
 serves the next request, about 2.5 ms later than it could have, and no number of samples
-can make a reply wait for their checks. When a session starts, the samples are polled and
-checked at once and the tick goes from its idle period to its running one
-(gateway.loop), so the first request's sample is no older than the tick's period. Lockstep:
-the request's own sample is waited for (:class:`gateway.intake.LockstepWait`), so the loop
-polls and checks at once.
+can make a reply wait for their checks: in the window, the cut-off's check runs one slice
+(:data:`gateway.slack.SLICE_BUDGET_NS`) and what it leaves is checked after the reply.
+When a session starts, the samples are polled and checked at once and the tick goes from
+its idle period to its running one (gateway.loop), so the first request's sample is no
+older than the tick's period. Lockstep: the request's own sample is waited for
+(:class:`gateway.intake.LockstepWait`), so the loop polls and checks at once.
 
 Bounded: a poll takes at most :data:`gateway.telemetry.POLL_LIMIT` samples a source and
 happens only while fewer than :data:`REFILL_BELOW` wait to be checked, so under a flood
@@ -73,9 +74,12 @@ class SampleFeed:
             self.intake.take(self.source())
 
     def drain(self) -> bool:
-        """Poll, then check and record the queue for one slice; True while more is left."""
+        """Poll, then check and record the queue for one slice; True while more is left,
+        except in the next request's quiet window: the rest then waits for the reply
+        (which queues this again), so the checks never run into the request."""
         self.poll()
-        return self.intake.drain(SLICE_BUDGET_NS)
+        more = self.intake.drain(SLICE_BUDGET_NS)
+        return more and not self.next_request.due_soon(time.monotonic_ns())
 
     def tick(self, now_ns: int, at_once: bool) -> None:
         """The loop's sample tick (monotonic ``now_ns``): with ``at_once`` (no session, or

@@ -147,3 +147,30 @@ def test_the_cutoff_polls_and_checks_at_the_quiet_windows_start_and_not_after_th
                 assert not bus.waiting and gw.intake.gate.latest.seq == bus.seq
     finally:
         loop.close()
+
+
+def test_the_cutoffs_check_stops_after_one_slice_in_the_quiet_window() -> None:
+    """docs/gateway.md: no number of samples can make a reply wait for their checks. Under
+    a flood the cut-off's drain has more than a slice of work; re-queued in the window, its
+    next slices ran on into the request's arrival (up to 4.4 ms in the controller-view
+    bench). In the window one slice runs and the rest waits for the reply; outside it the
+    drain goes on slice by slice as before."""
+    from gateway.next_request import QUIET_BEFORE_REQUEST_NS
+
+    gw = Gateway(build_config({"port": "mem"}), SlowVerifier())
+    gw._loop, gw._stop = asyncio.new_event_loop(), asyncio.Event()
+    try:
+        batch = Flood().poll()  # built once: signing 64 samples takes milliseconds
+        gw.books.telemetry = type("Fifo", (), {"poll": staticmethod(lambda: list(batch))})
+        gw.session.alter = object()  # type: ignore[assignment]  # ALTER runs
+        gw.next_request.due_ns = time.monotonic_ns() + QUIET_BEFORE_REQUEST_NS // 2
+        gw.samples.cutoff()
+        gw.slack.run_one()
+        assert len(gw.intake) > 0, "the flood fitted in one slice: the test proves nothing"
+        assert gw.slack.pending == 0, f"{gw.slack.next_name()} queued inside the quiet window"
+        gw.next_request.due_ns = time.monotonic_ns() + 10 * QUIET_BEFORE_REQUEST_NS
+        gw.slack.add(gw.samples.drain)
+        gw.slack.run_one()
+        assert gw.slack.pending == 1, "outside the window the drain stopped with work left"
+    finally:
+        gw._loop.close()
