@@ -92,6 +92,8 @@ def selected_runs() -> list[tuple[str, int, float, bool]]:
 #: the stall monitors' SCHED_FIFO priority: above the controller (RT_PRIORITY + 1)
 MONITOR_PRIORITY = RT_PRIORITY + 2
 STALL_THRESHOLD_S = 0.0015
+#: the gateway's recorded events that say why it ended ALTER itself
+ENDING = ("data_loss", "stop")
 
 
 def _kind(item) -> str:
@@ -251,11 +253,22 @@ def run_one(tmp: Path, baud: int, cycle_s: float, paced: bool, seconds: float, r
         found, scheduling = attribution(role, tmp / f"timing{baud}.jsonl", gateway_cpus)
         view["monitors"] = scheduling
         view["stalls_by_cpu"] = {cpu: s.count for cpu, s in role.stalls.summary_by_cpu().items()}
+        if view["host_ended_at"] is not None:
+            view["host_end_why"] = ending_events(tmp / f"run{baud}.mcap")
         return view, summary, found
     finally:
         os.sched_setaffinity(0, before)
         stop(procs)
         line.close()
+
+
+def ending_events(recording: Path) -> list[str]:
+    """What the gateway's recording says of why it ended ALTER before the controller did:
+    the texts of its ``data_loss`` and ``stop`` events (gateway.dispatch, gateway.loop)."""
+    from valter.recording.reader import read_recording
+
+    events = read_recording(recording, ["/gateway/event"]).messages
+    return [f"{m.data['kind']}: {m.data['text']}" for m in events if m.data["kind"] in ENDING]
 
 
 def _ms(value: float | None) -> str:
@@ -336,7 +349,7 @@ def run(quick: bool) -> str:
         f"| run | {' | '.join(HOST_PARTS)} |",
         f"|---|{'---|' * len(HOST_PARTS)}",
     ]
-    monitors = ""
+    monitors, ended = "", []
     with tempfile.TemporaryDirectory() as tmp:
         for label, baud, cycle_s, paced in selected_runs():
             print(f"   {label}, {seconds:g} s", file=sys.stderr)
@@ -345,6 +358,10 @@ def run(quick: bool) -> str:
             table2.append(_attribution_row(label, view, found))
             table3.append(_parts_row(label, found))
             monitors = view["monitors"]
+            if view["host_ended_at"] is not None:
+                why = "; ".join(view["host_end_why"]) or "no data_loss or stop event recorded"
+                ended.append(f"{label}: the gateway ended ALTER at cycle {view['host_ended_at']}"
+                             f" ({why}).")  # fmt: skip
     floor = [
         "",
         "",
@@ -387,5 +404,7 @@ def run(quick: bool) -> str:
         "controller_read (reply written to its first byte read by the controller: the "
         "pty's hand-over and the controller's wake-up)."
     )
+    if ended:
+        note += "\n\n" + " ".join(ended)
     tables = "\n".join(table2) + causes + "\n".join(table3)
     return "\n".join(rows) + note + tables + "\n".join(floor)
