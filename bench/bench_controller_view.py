@@ -40,7 +40,6 @@ from __future__ import annotations
 
 import json
 import os
-import socket
 import subprocess
 import sys
 import tempfile
@@ -52,8 +51,10 @@ from bench.gateway_rig import (
     PUBLISHER,
     RT_PRIORITY,
     controller_priority,
+    cpu_split,
     realtime_flags,
     stop,
+    wait_listening,
     with_repo_on_path,
 )
 from bench.pty_floor import round_trips
@@ -150,34 +151,6 @@ def attribution(
     return summarize(found), role.stalls.scheduling
 
 
-def cpu_split() -> tuple[list[str], set[int] | None]:
-    """The gateway's ``--cpus`` flags and the CPUs left for the rest, from
-    ``BENCH_GATEWAY_CPUS`` (unset: no pinning, ``([], None)``)."""
-    spec = os.environ.get("BENCH_GATEWAY_CPUS", "").strip()
-    if not spec:
-        return [], None
-    mine = {int(c) for c in spec.split(",")}
-    rest = os.sched_getaffinity(0) - mine
-    if not rest or not mine <= os.sched_getaffinity(0):
-        raise SystemExit(
-            f"BENCH_GATEWAY_CPUS={spec!r}: must name some, not all, of this "
-            f"process's CPUs {sorted(os.sched_getaffinity(0))}"
-        )
-    return ["--cpus", ",".join(map(str, sorted(mine)))], rest
-
-
-def _wait_listening(port: int, proc: subprocess.Popen, timeout_s: float = 20.0) -> None:
-    """Until the gateway's Zenoh listener on 127.0.0.1:``port`` takes a connection."""
-    end = time.monotonic() + timeout_s
-    while time.monotonic() < end and proc.poll() is None:
-        try:
-            socket.create_connection(("127.0.0.1", port), 0.2).close()
-            return
-        except OSError:
-            time.sleep(0.05)
-    raise RuntimeError(f"the gateway did not listen on port {port} within {timeout_s:g} s")
-
-
 def run_one(tmp: Path, baud: int, cycle_s: float, paced: bool, seconds: float, rt: list[str]):
     """One run: the suite's controller against valter-gateway; returns (controller view,
     gateway summary, attribution summary)."""
@@ -221,7 +194,7 @@ def run_one(tmp: Path, baud: int, cycle_s: float, paced: bool, seconds: float, r
             text=True,
         )
         procs.append(gw)
-        _wait_listening(zport, gw)  # a publisher started before the listener may never link
+        wait_listening(zport, gw)  # a publisher started before the listener may never link
         procs.append(
             subprocess.Popen(
                 [*PUBLISHER, str(zport)], env=with_repo_on_path(), preexec_fn=elsewhere

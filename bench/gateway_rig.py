@@ -1,11 +1,13 @@
 """What the wall-clock gateway benchmarks share: the real-time scheduling they run under,
-starting and stopping the processes, and a steady ultrasound sensor."""
+starting and stopping the processes (pinning them, waiting for a listener), and a steady
+ultrasound sensor."""
 
 from __future__ import annotations
 
 import json
 import os
 import resource
+import socket
 import subprocess
 import sys
 import time
@@ -133,3 +135,31 @@ def controller_priority(rt: list[str]) -> tuple | None:
     before = (os.sched_getscheduler(0), os.sched_getparam(0))
     os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(RT_PRIORITY + 1))
     return before
+
+
+def cpu_split() -> tuple[list[str], set[int] | None]:
+    """The gateway's ``--cpus`` flags and the CPUs left for the rest, from
+    ``BENCH_GATEWAY_CPUS`` (unset: no pinning, ``([], None)``)."""
+    spec = os.environ.get("BENCH_GATEWAY_CPUS", "").strip()
+    if not spec:
+        return [], None
+    mine = {int(c) for c in spec.split(",")}
+    rest = os.sched_getaffinity(0) - mine
+    if not rest or not mine <= os.sched_getaffinity(0):
+        raise SystemExit(
+            f"BENCH_GATEWAY_CPUS={spec!r}: must name some, not all, of this "
+            f"process's CPUs {sorted(os.sched_getaffinity(0))}"
+        )
+    return ["--cpus", ",".join(map(str, sorted(mine)))], rest
+
+
+def wait_listening(port: int, proc: subprocess.Popen, timeout_s: float = 20.0) -> None:
+    """Until the gateway's Zenoh listener on 127.0.0.1:``port`` takes a connection."""
+    end = time.monotonic() + timeout_s
+    while time.monotonic() < end and proc.poll() is None:
+        try:
+            socket.create_connection(("127.0.0.1", port), 0.2).close()
+            return
+        except OSError:
+            time.sleep(0.05)
+    raise RuntimeError(f"the gateway did not listen on port {port} within {timeout_s:g} s")
