@@ -103,7 +103,7 @@ class SurfaceTerms:
         self._feed(est)
         est.update()
         tilt, incidence = (0.0, 0.0), None
-        normal, aim = est.normal(origin, beam), est.aim(origin, beam)
+        normal, aim = est.normal_and_aim(origin, beam)
         if normal is not None:
             incidence = math.degrees(math.acos(min(1.0, max(-1.0, -float(normal @ beam)))))
         if aim is not None:
@@ -129,19 +129,20 @@ class SurfaceTerms:
         surface's range change per cycle through the PV law's gain (eq. S6'), as Python
         floats whatever an estimator returns (the reply path's arithmetic on numpy
         scalars would cost several times more)."""
-        est, lead = self.estimator, self._lead
+        lead = self._lead
         in_flight = sum(list(self._sent)[-(lead - 1) :] if lead > 1 else [], np.zeros(3))
         oldest = self._origins[0]
         spread = max(1, len(self._origins) - 1)
         rate = ((origin - oldest[0]) / spread, (beam - oldest[1]) / spread)
         here = (origin, beam)
-        follow = standoff_prediction(est.range_mm, here, extrapolate(here, rate, 1), np.zeros(3))
+        range_mm = _Ranges(self.estimator)  # the same beam comes up several times
+        follow = standoff_prediction(range_mm, here, extrapolate(here, rate, 1), np.zeros(3))
         follow /= self._loop_gain
+        ahead = extrapolate(here, rate, lead)
         ranges = []
         for age in range(AGES):
             then = self._poses.get((key - age) & 0xFFFF, here)
-            ahead = extrapolate(here, rate, lead)
-            ranges.append(standoff_prediction(est.range_mm, then, ahead, in_flight) + follow)
+            ranges.append(standoff_prediction(range_mm, then, ahead, in_flight) + follow)
         return tuple(float(r) for r in ranges)
 
     def _feed_forward(
@@ -175,3 +176,18 @@ class SurfaceTerms:
         local = rotation.T @ axis
         scale = change / self._loop_gain
         return (tilt[0] + scale * float(local @ self._u), tilt[1] + scale * float(local @ self._v))
+
+
+class _Ranges:
+    """``estimator.range_mm`` computed once per beam (origin and direction, WORLD): eq. S6
+    asks for the range of the current beam with every sample age."""
+
+    def __init__(self, estimator: SurfaceEstimator) -> None:
+        self._range_mm = estimator.range_mm
+        self._known: dict[bytes, float | None] = {}
+
+    def __call__(self, origin_mm: np.ndarray, beam: np.ndarray) -> float | None:
+        key = origin_mm.tobytes() + beam.tobytes()
+        if key not in self._known:
+            self._known[key] = self._range_mm(origin_mm, beam)
+        return self._known[key]

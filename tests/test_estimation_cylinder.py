@@ -174,6 +174,8 @@ def test_aim_points_at_the_fitted_axis() -> None:
     hit = true.intersect(origin, aim)
     assert hit is not None
     assert math.degrees(math.acos(min(1.0, -float(aim @ hit.normal)))) < 0.05
+    normal, same_aim = est.normal_and_aim(origin, beam)  # one normal for both answers
+    assert np.array_equal(same_aim, aim) and np.array_equal(normal, est.normal(origin, beam))
 
 
 @pytest.mark.parametrize("delay", [1, 2])

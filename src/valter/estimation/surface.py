@@ -71,9 +71,19 @@ class SurfaceEstimator(ABC):
         surface at normal incidence (eq. S7), or None. The default turns the beam onto the
         inward normal where it meets the surface now; on a convex part that overshoots
         (turning about the beam's origin moves the hit point, whose normal turns further),
-        so shapes that know better override it."""
+        so shapes that know better override :meth:`_aim_from`."""
+        return self.normal_and_aim(origin_mm, beam)[1]
+
+    def normal_and_aim(
+        self, origin_mm: np.ndarray, beam: np.ndarray
+    ) -> tuple[np.ndarray | None, np.ndarray | None]:
+        """:meth:`normal` and :meth:`aim` of one beam, the normal computed once."""
         n = self.normal(origin_mm, beam)
-        return None if n is None else -n
+        return n, None if n is None else self._aim_from(n, origin_mm)
+
+    def _aim_from(self, normal: np.ndarray, origin_mm: np.ndarray) -> np.ndarray:
+        """The aim (eq. S7) given the estimated ``normal`` where the beam meets the surface."""
+        return -normal
 
 
 class NoSurface(SurfaceEstimator):
@@ -217,13 +227,10 @@ class CylinderSurface(SurfaceEstimator):
         shift = fitted - (m.b0 + h * m.a0)
         return shift - float(shift @ m.a0) * m.a0
 
-    def aim(self, origin_mm: np.ndarray, beam: np.ndarray) -> np.ndarray | None:
+    def _aim_from(self, normal: np.ndarray, origin_mm: np.ndarray) -> np.ndarray:
         """Eq. S7: towards the fitted axis, perpendicular to it (the one direction from the
         origin that meets the side at normal incidence), turned along the track by the
-        local slope found where the beam meets the surface now."""
-        n = self.normal(origin_mm, beam)  # also updates local_slope
-        if n is None:
-            return None
+        local slope that :meth:`normal` found where the beam meets the surface now."""
         s = self.surface
         w = origin_mm - s.base_mm
         radial = w - (w @ s.axis) * s.axis
