@@ -5,10 +5,11 @@ A port that cannot be opened (absent, refused) is retried after the backoff's de
 once per backoff step, not per retry; a port lost while open is reopened the same way,
 unless the gateway is stopping (the loss is then only logged, at INFO). A
 :class:`valter.line.LineRefused`, at open or when lost (the port is locked by another
-process; a raw /dev/pts/N, whose number the next pty gets), is final: logged as an ERROR,
-kept in :attr:`PortKeeper.failure`, and the gateway is told to stop (it then exits 1). The
-gateway is told when the port opened (it starts the link) and when it was lost (the link
-and any ALTER session are gone with it)."""
+process; a raw /dev/pts/N, whose number the next pty gets), and a ``pty://LINK`` whose
+link may not be taken (a file, or another live process's link: ValueError) are final:
+logged as an ERROR, kept in :attr:`PortKeeper.failure`, and the gateway is told to stop
+(it then exits 1). The gateway is told when the port opened (it starts the link) and
+when it was lost (the link and any ALTER session are gone with it)."""
 
 from __future__ import annotations
 
@@ -71,7 +72,7 @@ class PortKeeper:
                     self._loop, port, self.config.baud, self._reader, self._on_lost
                 )
                 break
-            except LineRefused as exc:
+            except (LineRefused, ValueError) as exc:  # ValueError: a pty link not ours to take
                 self._refused(str(exc))
                 return
             except OSError as exc:  # valter.line.LineError: absent or refused, may come back

@@ -219,3 +219,36 @@ def test_backoff_doubles_to_its_cap_and_steps_are_reported_once() -> None:
     now[0] += 5.0
     assert backoff.lost() == (0.0, True)  # was up a while: reopen at once
     assert backoff.failed() == (0.1, True)
+
+
+def test_a_pty_link_another_live_process_serves_is_refused(tmp_path) -> None:
+    """docs: a pty link is never taken from another live process (two emulators, or two
+    gateways with --port pty://LINK, on one path): the second was silently given the link
+    and the first lost its controller. Once the first has gone, even by SIGKILL, the path
+    is free again."""
+    import subprocess
+    import sys
+
+    link = tmp_path / "serial"
+    holder = subprocess.Popen(
+        [sys.executable, "-c",
+         "import sys, time; from valter.line import PtyLine; line = PtyLine(sys.argv[1]);"
+         " print('up', flush=True); time.sleep(60)", str(link)],
+        stdout=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    try:
+        assert holder.stdout.readline().strip() == "up"
+        first = os.readlink(link)
+        with pytest.raises(ValueError, match="another live process"):
+            PtyLine(link)
+        with pytest.raises(ValueError, match="another live process"):
+            open_line(f"pty://{link}")
+        assert os.readlink(link) == first  # the live link was left alone
+    finally:
+        holder.kill()
+        holder.wait()
+    mine = PtyLine(link)  # its claim died with it; the link it left is stale
+    assert os.readlink(link) == mine.path
+    mine.close()
+    again = PtyLine(link)  # closing released the claim
+    again.close()

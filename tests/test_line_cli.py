@@ -8,6 +8,7 @@ tests/test_gateway_port.py."""
 
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
 
@@ -95,3 +96,20 @@ def test_emulator_malformed_port_url_is_a_usage_error() -> None:
     )
     assert run.returncode == 2
     assert "Traceback" not in run.stderr and "bogus://x" in run.stderr
+
+
+def test_a_pty_link_another_gateway_serves_is_refused_at_open(tmp_path) -> None:
+    """docs/gateway.md "One host per port": a second gateway with --port pty://LINK on a
+    link that a live process serves is refused at open (exit 1, the reason last) and the
+    link still leads to the first one's pty."""
+    link = tmp_path / "line"
+    first = PtyLine(link)  # the first host's pty behind LINK
+    try:
+        run = _gateway(f"pty://{link}", "--duration-s", "30")
+        assert run.returncode == 1, run.stderr[-2000:]
+        last = run.stderr.strip().splitlines()[-1]
+        assert last.startswith("valter-gateway: ") and "Traceback" not in run.stderr
+        assert str(link) in last and "another live process" in last
+        assert os.readlink(link) == first.path
+    finally:
+        first.close()

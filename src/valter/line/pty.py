@@ -4,7 +4,9 @@ from __future__ import annotations
 
 import contextlib
 import errno
+import hashlib
 import os
+import socket
 import termios
 import tty
 from pathlib import Path
@@ -23,15 +25,24 @@ class PtyLine(Line):
     slave, moved atomically by :meth:`reopen`, like a udev by-id link. The link never
     replaces a file this process did not create: an existing ``link`` must be a symlink
     into /dev/pts (a stale link of an earlier run), else ValueError; :meth:`close`
-    removes the link only while it still points at this pty.
+    removes the link only while it still points at this pty. Nor does it take a link
+    another live process serves (two emulators, or two gateways with ``--port pty://LINK``,
+    on one path): each claims its link for its lifetime (:func:`claim_link`), and a
+    second claim is refused with ValueError.
     """
 
     def __init__(self, link: str | Path | None = None) -> None:
         self.link = Path(link) if link is not None else None
+        self._claim: socket.socket | None = None
         if self.link is not None:
             _check_replaceable(self.link)
+            self._claim = claim_link(self.link)
         self.generation = 0
-        self._open()
+        try:
+            self._open()
+        except BaseException:
+            self._release()
+            raise
         self.url = f"pty://{self.link or ''}"
 
     def _open(self) -> None:
@@ -93,6 +104,33 @@ class PtyLine(Line):
             with contextlib.suppress(OSError):
                 if self.link.is_symlink() and os.readlink(self.link) == self.path:
                     self.link.unlink()
+        self._release()
+
+    def _release(self) -> None:
+        if self._claim is not None:
+            self._claim.close()
+            self._claim = None
+
+
+def claim_link(link: Path) -> socket.socket:
+    """Claim the pty link ``link`` for this process: a Unix socket bound to a name in
+    Linux's abstract namespace (a hash of the link's path, its folder resolved), which the
+    kernel releases when the socket closes or the process dies, so no lock file is left
+    behind, even after SIGKILL. ValueError if a live process holds the claim."""
+    claim = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
+    try:
+        where = os.path.join(os.path.realpath(link.parent), link.name)
+        claim.bind(b"\0valter-pty-link:" + hashlib.sha256(os.fsencode(where)).hexdigest().encode())
+    except OSError as exc:
+        claim.close()
+        if exc.errno != errno.EADDRINUSE:
+            raise
+        raise ValueError(
+            f"pty link {link} is served by another live process (a second emulator or "
+            "gateway on the same path would take the line from the first); stop that one "
+            "or choose another path"
+        ) from None
+    return claim
 
 
 def _check_replaceable(link: Path) -> None:
