@@ -208,6 +208,8 @@ class ControllerSession(HostInput, AlterBounds, LineAccess):
             for payload in self._after_request:
                 self._send(payload, now)
             self._after_request.clear()
+        # LNK-11: an ACK falling due just before the next request waits to ride in it
+        self.link.data_due = alter.boundary_s(result.cycle + 1)
 
     def _on_events(self, result: CycleResult, now: float) -> None:
         cycle = result.cycle

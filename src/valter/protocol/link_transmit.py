@@ -1,7 +1,8 @@
 """The sending half of the DDCMP link (:class:`valter.protocol.link.Link`): the transmit
 window and queue, sequence numbers, acknowledgements received and owed (piggy-backed or a
-separate ACK after ``ack_delay``), and the timers: STRT/STACK repetition during start-up and
-the REP timer, run from when the oldest unacknowledged message left the line (LNK-14)."""
+separate ACK after ``ack_delay``, or held for the owner's next data message, LNK-11), and
+the timers: STRT/STACK repetition during start-up and the REP timer, run from when the
+oldest unacknowledged message left the line (LNK-14)."""
 
 from __future__ import annotations
 
@@ -15,7 +16,7 @@ from valter.protocol.link_events import (
     LinkState,
     RepTimeout,
 )
-from valter.protocol.timing import LineModel
+from valter.protocol.timing import CONTROL_BYTES, LineModel
 
 
 def _ahead(a: int, b: int) -> int:
@@ -34,6 +35,10 @@ class LinkTransmitter:
     counters: LinkCounters
     state: LinkState
     _out: bytearray
+    #: when the owner's next data message is scheduled (a controller's next CYCLE_REQUEST,
+    #: s on the link's clock), if it knows: an ACK falling due less than its wire time
+    #: before it is held for it (LNK-11's MAY); sending any data message clears it
+    data_due: float | None = None
 
     @property
     def outstanding(self) -> int:
@@ -71,6 +76,7 @@ class LinkTransmitter:
         self._queue: deque[bytes] = deque()
         self._timer: float | None = None
         self._ack_due: float | None = None
+        self.data_due = None
         self._reps = 0
 
     def _emit(self, frame: bytes, now: float) -> float:
@@ -82,7 +88,7 @@ class LinkTransmitter:
     def _transmit(self, num: int, now: float) -> None:
         frame = encode_data(num, self._r, self._unacked[num])
         self._cleared[num] = self._emit(frame, now)
-        self._ack_due = None  # the data message carries the acknowledgement
+        self._ack_due = self.data_due = None  # the data message carries the acknowledgement
 
     def _rep_from_oldest(self) -> None:
         """LNK-14: the REP timer runs from when the oldest unacknowledged message left."""
@@ -118,10 +124,26 @@ class LinkTransmitter:
                 events.append(RepTimeout(self._reps))
             else:
                 self._timer = None
-        if self._ack_due is not None and now >= self._ack_due:
+        if self._ack_due is not None and now >= self._ack_due and not self._hold_ack(now):
             if self.state is LinkState.RUNNING:
                 self._emit(ack(self._r).encode(), now)
             self._ack_due = None
+
+    def _hold_ack(self, now: float) -> bool:
+        """LNK-11: hold the ACK that ``ack_delay`` made due, handled at ``now`` (t_a; later
+        only after a stall of this station), for the data message scheduled at T_j
+        (:attr:`data_due`) when T_j < t_a + W(ACK), or T_j has passed and the message is
+        not sent yet, and every frame handed to the line has left by max(t_a, T_j); the
+        ACK then goes at max(t_a, T_j) + W(ACK) unless the message, which carries it, went
+        first (as the conformance suite's controller does). True if held."""
+        due = self.data_due
+        if due is None or self.state is not LinkState.RUNNING:
+            return False
+        w_ack, start = CONTROL_BYTES * self.line.tb, max(now, due)
+        if due >= now + w_ack or self.line.free_at > start:
+            return False
+        self._ack_due, self.data_due = start + w_ack, None
+        return True
 
     def _process_ack(self, resp: int, now: float) -> bool:
         """Apply an acknowledgement field; False if it lies outside the outstanding range."""
