@@ -112,3 +112,20 @@ def test_stop_signals_raise_stopped_and_handlers_come_back(signum: int) -> None:
     assert info.value.signum == signum
     assert signal.Signals(signum).name in str(info.value)
     assert signal.getsignal(signum) == before
+
+
+def test_a_stop_signal_passes_through_code_that_catches_exception() -> None:
+    """A signal that lands inside a library call wrapping every Exception (opening a Zenoh
+    session does) still stops the program: `valter demo` exited 1 with "cannot open the
+    zenoh session: stopped by SIGHUP" instead of 128 + 1 when the signal came early."""
+
+    def library_call() -> None:
+        try:
+            os.kill(os.getpid(), signal.SIGHUP)
+            time.sleep(5)
+        except Exception as exc:
+            raise RuntimeError(f"cannot open the zenoh session: {exc}") from None
+
+    with pytest.raises(Stopped) as info, signals_raise():
+        library_call()
+    assert info.value.signum == signal.SIGHUP

@@ -37,8 +37,11 @@ STOP_SIGNALS = (signal.SIGTERM, signal.SIGINT, signal.SIGHUP)
 _SPAWNER = concurrent.futures.ThreadPoolExecutor(1, thread_name_prefix="valter-spawner")
 
 
-class Stopped(Exception):
-    """The process received ``signum`` (one of :data:`STOP_SIGNALS`)."""
+class Stopped(BaseException):
+    """The process received ``signum`` (one of :data:`STOP_SIGNALS`). A BaseException, as
+    KeyboardInterrupt is: a signal that lands inside a library call that wraps
+    ``Exception`` (opening a Zenoh session turns every Exception into a RuntimeError) must
+    still stop the program with 128 + the signal's number."""
 
     def __init__(self, signum: int) -> None:
         super().__init__(f"stopped by {signal.Signals(signum).name}")
