@@ -12,6 +12,9 @@ unattacked run, within noise):
   replays of the probe's genuine signed samples, those recorded in an earlier run with
   the same keys and those of this run at once: refused by the gateway's HMAC check, and
   counted by reason in the gateway's summary.
+
+The four attack one run together (each is told apart by what it is refused with), beside
+an unattacked baseline: two demo runs instead of five.
 """
 
 from __future__ import annotations
@@ -127,58 +130,77 @@ class Attacker:
 
 @dataclass
 class Run:
-    """A demo's summary, and of its attacker: the most peers, the samples sent, the
-    probe's signed samples it captured."""
+    """A demo's summary, and of each of its attackers (by kind): the most peers, the
+    samples sent, the probe's signed samples it captured."""
 
     out: Path
     summary: dict
-    peers: int = 0
-    sent: int = 0
+    peers: dict[str, int] = field(default_factory=dict)
+    sent: dict[str, int] = field(default_factory=dict)
     captured: list = field(default_factory=list)
 
 
-def run_demo(out: Path, attack: str, old: list = ()) -> Run:
-    """A two-ring lockstep scan into ``out`` with an :class:`Attacker` of kind ``attack``
-    (a key store already in ``out/keys`` is the demo's: it reuses it)."""
+def _attacker(out: Path, endpoints: list[str], attack: str, old: list) -> Attacker:
+    keys = Deployment.load(out / "keys")
+    if attack == "no_credentials":
+        config = peer_config()
+        ca = keys.role_dir("operator") / "ca.pem"
+        config.insert_json5("transport/link/tls/root_ca_certificate", json.dumps(str(ca)))
+    else:
+        user = "operator" if attack == "acl" else SENSOR_USER
+        config = config_from_file(keys.zenoh_config(user))
+    return Attacker(config, endpoints, attack, old)
+
+
+def run_demo(out: Path, attacks: tuple[str, ...], old: list = ()) -> Run:
+    """A two-ring lockstep scan into ``out`` with one :class:`Attacker` of each kind in
+    ``attacks`` at once (a key store already in ``out/keys`` is the demo's: it reuses it)."""
     demo = subprocess.Popen(
         [sys.executable, "-m", "valter.cli", "demo", "--rings", "2", "--clock", "lockstep",
          "--skip-uncorrected", "--out", str(out)],
         stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
     )  # fmt: skip
-    attacker = None
+    attackers: dict[str, Attacker] = {}
     try:
         deadline = time.monotonic() + 60
         while len(endpoints := listeners(out)) < 3:
             assert time.monotonic() < deadline and demo.poll() is None, demo.stderr.read()
             time.sleep(0.1)
-        keys = Deployment.load(out / "keys")
-        if attack == "no_credentials":
-            config = peer_config()
-            ca = keys.role_dir("operator") / "ca.pem"
-            config.insert_json5("transport/link/tls/root_ca_certificate", json.dumps(str(ca)))
-        else:
-            user = "operator" if attack == "acl" else SENSOR_USER
-            config = config_from_file(keys.zenoh_config(user))
-        attacker = Attacker(config, endpoints, attack, old)
+        for attack in attacks:
+            attackers[attack] = _attacker(out, endpoints, attack, old)
         _, err = demo.communicate(timeout=240)
         assert demo.returncode == 0, err
     finally:
-        if attacker is not None:
+        for attacker in attackers.values():
             attacker.stop()
         if demo.poll() is None:
             demo.kill()
     summary = json.loads((out / "summary.json").read_text())
-    return Run(out, summary, attacker.peers, attacker.sent, attacker.captured)
+    return Run(
+        out, summary, {k: a.peers for k, a in attackers.items()},
+        {k: a.sent for k, a in attackers.items()},
+        [c for a in attackers.values() for c in a.captured],
+    )  # fmt: skip
 
 
 @pytest.fixture(scope="module")
 def baseline(tmp_path_factory: pytest.TempPathFactory) -> Run:
     """The unattacked run; a passive listener on the probe's identity records its signed
     samples for a later replay (reading is allowed, and changes nothing)."""
-    run = run_demo(tmp_path_factory.mktemp("baseline") / "out", "capture")
+    run = run_demo(tmp_path_factory.mktemp("baseline") / "out", ("capture",))
     assert run.summary["standoff_rms_mm_with_alter"] < 1.0 and len(run.captured) > 100
     assert run.summary["zenoh_refused"]["refused"] == {}, run.summary["zenoh_refused"]
     return run
+
+
+@pytest.fixture(scope="module")
+def attacked(tmp_path_factory: pytest.TempPathFactory, baseline: Run) -> Run:
+    """One run under all four attacks at once (each is told apart by what it is refused
+    with), with the baseline's keys, so its recorded samples carry good tags."""
+    out = tmp_path_factory.mktemp("attacked") / "out"
+    out.mkdir()
+    shutil.copytree(baseline.out / "keys", out / "keys")
+    return run_demo(out, ("no_credentials", "acl", "forged", "replayed"), baseline.captured)
 
 
 def assert_unchanged(summary: dict, baseline: Run) -> None:
@@ -189,47 +211,45 @@ def assert_unchanged(summary: dict, baseline: Run) -> None:
         assert abs(summary[key] - baseline[key]) <= 0.05, (key, summary, baseline)
     assert summary["cycles"] == baseline["cycles"]
     # the count varies by a few with the timing of the start (samples before ALTER); the
-    # attacker's 200 Hz would add hundreds
+    # attackers' 200 Hz each would add hundreds
     assert summary["samples_accepted"] <= baseline["samples_accepted"] + 30
 
 
-def test_a_session_without_credentials_has_no_effect(tmp_path: Path, baseline: Run) -> None:
-    run = run_demo(tmp_path / "out", "no_credentials")
-    assert run.peers == 0 and run.sent > 100  # refused by every listener, kept trying
-    assert_unchanged(run.summary, baseline)
+def test_all_four_attacks_at_once_have_no_effect(attacked: Run, baseline: Run) -> None:
+    assert_unchanged(attacked.summary, baseline)
+    # refused by Zenoh: the session without credentials and the operator's puts, and
+    # nothing of the demo's own processes
+    assert set(attacked.summary["zenoh_refused"]["refused"]) == {"no_credentials", "acl_denied"}
+
+
+def test_a_session_without_credentials_has_no_effect(attacked: Run) -> None:
+    assert attacked.peers["no_credentials"] == 0  # refused by every listener, kept trying
+    assert attacked.sent["no_credentials"] > 100
     # the gateway's own listener refused its handshakes: counted and named
-    zenoh = run.summary["zenoh_refused"]
+    zenoh = attacked.summary["zenoh_refused"]
     assert zenoh["refused"].get("no_credentials", 0) >= 1, zenoh
     assert zenoh["detail"]["no_credentials"].get("tls: peer sent no certificates"), zenoh
-    assert set(zenoh["refused"]) == {"no_credentials"}, zenoh
 
 
-def test_credentials_without_the_right_to_the_key_have_no_effect(tmp_path, baseline) -> None:
-    run = run_demo(tmp_path / "out", "acl")
-    assert run.peers >= 1 and run.sent > 100  # authenticated as the operator, denied by the ACL
-    assert_unchanged(run.summary, baseline)
+def test_credentials_without_the_right_to_the_key_have_no_effect(attacked: Run) -> None:
+    # authenticated as the operator, denied by the ACL
+    assert attacked.peers["acl"] >= 1 and attacked.sent["acl"] > 100
     # the gateway's access control dropped the operator's puts on the probe's key: counted
     # (a lower bound of what was sent: the attack starts before the gateway's link)
-    zenoh = run.summary["zenoh_refused"]
+    zenoh = attacked.summary["zenoh_refused"]
     denied = zenoh["detail"]["acl_denied"].get(f"put {SENSOR} from operator", 0)
     assert zenoh["refused"]["acl_denied"] >= denied > 100, zenoh
 
 
-def test_forged_samples_are_refused_and_counted(tmp_path: Path, baseline: Run) -> None:
-    run = run_demo(tmp_path / "out", "forged")
-    assert run.peers >= 1 and run.sent > 100  # on the probe's own identity: through the ACL
-    assert_unchanged(run.summary, baseline)
-    rejected = run.summary["samples_rejected"]
+def test_forged_samples_are_refused_and_counted(attacked: Run) -> None:
+    # on the probe's own identity: through the ACL
+    assert attacked.peers["forged"] >= 1 and attacked.sent["forged"] > 100
+    rejected = attacked.summary["samples_rejected"]
     assert rejected["unsigned"] > 50 and rejected["bad_signature"] > 50, rejected
 
 
-def test_replayed_samples_are_refused_and_counted(tmp_path: Path, baseline: Run) -> None:
-    """The same deployment's keys as the baseline, so its recorded samples carry good tags."""
-    out = tmp_path / "out"
-    out.mkdir()
-    shutil.copytree(baseline.out / "keys", out / "keys")
-    run = run_demo(out, "replayed", baseline.captured)
-    assert run.peers >= 1 and run.sent > 100
-    assert_unchanged(run.summary, baseline)
-    rejected = run.summary["samples_rejected"]
+def test_replayed_samples_are_refused_and_counted(attacked: Run) -> None:
+    """The baseline's keys, so its recorded samples carry good tags."""
+    assert attacked.peers["replayed"] >= 1 and attacked.sent["replayed"] > 100
+    rejected = attacked.summary["samples_rejected"]
     assert rejected["expired"] > 50 and rejected["replayed"] > 50, rejected
