@@ -4,6 +4,8 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 ARGS   ?=
+# pytest-xdist workers for make test (2: this project's machines have two cores)
+WORKERS ?= 2
 
 .PHONY: demo test lint format fuzz bench faults soak install clean
 
@@ -26,8 +28,11 @@ format: $(STAMP)
 	$(BIN)/ruff format .
 	$(BIN)/ruff check --fix .
 
+# two phases: the suite on $(WORKERS) workers, then alone the tests whose verdicts judge
+# processes on the wall clock (a second worker's load would starve them)
 test: lint
-	$(BIN)/python -m pytest $(ARGS)
+	$(BIN)/python -m pytest -n $(WORKERS) --dist loadgroup -m 'not fuzz and not wallclock' $(ARGS)
+	$(BIN)/python -m pytest -m 'wallclock and not fuzz' $(ARGS)
 
 fuzz: $(STAMP)
 	VALTER_FUZZ=1 $(BIN)/python -m pytest -m 'fuzz or not fuzz' -p no:cacheprovider tests/test_fuzz_codec.py $(ARGS)

@@ -10,6 +10,17 @@ import pytest
 
 from tests.gateway_process_rig import rig  # noqa: F401 (the gateway process tests' fixture)
 
+#: the session fixtures below cost tens of seconds each: under pytest-xdist (``make test``
+#: runs two workers) every test that uses one goes to the same worker, so each runs once
+SHARED_RUNS = ("demo_run", "panel_e2e")
+
+
+def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
+    for item in items:
+        for name in SHARED_RUNS:
+            if name in getattr(item, "fixturenames", ()):
+                item.add_marker(pytest.mark.xdist_group(name))
+
 
 @pytest.fixture(scope="session")
 def demo_run(tmp_path_factory) -> Path:

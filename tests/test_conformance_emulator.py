@@ -19,6 +19,9 @@ from tests.conformance_controller import controller_running
 from tests.scheduling import realtime
 from valter.conformance.program import PROGRAM
 
+#: their verdicts judge several processes on the wall clock: run alone (make test)
+pytestmark = pytest.mark.wallclock
+
 VALTER = [sys.executable, "-m", "valter.cli"]
 
 

@@ -18,6 +18,9 @@ import pytest
 from tests.scheduling import realtime
 from valter.bus import free_port
 
+#: their verdicts judge several processes on the wall clock: run alone (make test)
+pytestmark = pytest.mark.wallclock
+
 VALTER = [sys.executable, "-m", "valter.cli"]
 GATEWAY = [sys.executable, "-m", "gateway.cli"]
 

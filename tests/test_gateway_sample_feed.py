@@ -154,21 +154,21 @@ def test_the_cutoffs_check_stops_after_one_slice_in_the_quiet_window() -> None:
     a flood the cut-off's drain has more than a slice of work; re-queued in the window, its
     next slices ran on into the request's arrival (up to 4.4 ms in the controller-view
     bench). In the window one slice runs and the rest waits for the reply; outside it the
-    drain goes on slice by slice as before."""
-    from gateway.next_request import QUIET_BEFORE_REQUEST_NS
-
+    drain goes on slice by slice as before. Whether the window is open is the next
+    request's own rule (tests/test_gateway_quiet_window.py); here it is set, so that a
+    slow slice on a loaded machine cannot move the clock out of it."""
     gw = Gateway(build_config({"port": "mem"}), SlowVerifier())
     gw._loop, gw._stop = asyncio.new_event_loop(), asyncio.Event()
     try:
         batch = Flood().poll()  # built once: signing 64 samples takes milliseconds
         gw.books.telemetry = type("Fifo", (), {"poll": staticmethod(lambda: list(batch))})
         gw.session.alter = object()  # type: ignore[assignment]  # ALTER runs
-        gw.next_request.due_ns = time.monotonic_ns() + QUIET_BEFORE_REQUEST_NS // 2
+        gw.next_request.due_soon = lambda now_ns: True  # type: ignore[method-assign]
         gw.samples.cutoff()
         gw.slack.run_one()
         assert len(gw.intake) > 0, "the flood fitted in one slice: the test proves nothing"
         assert gw.slack.pending == 0, f"{gw.slack.next_name()} queued inside the quiet window"
-        gw.next_request.due_ns = time.monotonic_ns() + 10 * QUIET_BEFORE_REQUEST_NS
+        gw.next_request.due_soon = lambda now_ns: False  # type: ignore[method-assign]
         gw.slack.add(gw.samples.drain)
         gw.slack.run_one()
         assert gw.slack.pending == 1, "outside the window the drain stopped with work left"
