@@ -16,6 +16,7 @@ import threading
 import time
 
 import numpy as np
+import pytest
 from rosbags.typesys import Stores, get_typestore
 
 from tests.test_emulator_process_startup import B, Emulator, alter_program, write_program
@@ -23,6 +24,9 @@ from tests.test_ros2_outsider import RANGE, BridgeProcess
 from valter.bus import Truth, free_port, loopback_config, open_session
 from valter.security import REASONS, init_keystore
 
+#: the emulator, the bridge and the gateway on the wall clock, the commanded pose read as it
+#: comes: run alone (make test); under a second worker's load its last pose came late
+pytestmark = pytest.mark.wallclock
 STORE = get_typestore(Stores.ROS2_JAZZY)
 # a longer move than the shared program's, so that many cycles carry a correction
 FAR = (B[0] + 150.0, *B[1:])
