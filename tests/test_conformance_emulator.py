@@ -19,9 +19,6 @@ from tests.conformance_controller import controller_running
 from tests.scheduling import realtime
 from valter.conformance.program import PROGRAM
 
-#: their verdicts judge several processes on the wall clock: run alone (make test)
-pytestmark = pytest.mark.wallclock
-
 VALTER = [sys.executable, "-m", "valter.cli"]
 
 
@@ -57,6 +54,7 @@ def run_against_emulator(
     return result, summary
 
 
+@pytest.mark.wallclock  # its timing verdicts judge the processes: run alone (make test)
 @pytest.mark.parametrize("baud", [9600, 19200, 38400])
 def test_the_emulator_passes_at_each_rate(tmp_path, baud):
     result, emulator = run_against_emulator(tmp_path, baud)

@@ -11,14 +11,9 @@ import time
 from pathlib import Path
 from xml.etree import ElementTree as ET
 
-import pytest
-
 from tests.conformance_controller import controller_running
 from tests.scheduling import realtime
 from valter.conformance.rules import checks_of
-
-#: their verdicts judge several processes on the wall clock: run alone (make test)
-pytestmark = pytest.mark.wallclock
 
 VALTER = [sys.executable, "-m", "valter.cli"]
 ROOT = Path(__file__).resolve().parent.parent
