@@ -34,6 +34,12 @@ PROGRAM = alter_program(3).replace(
     " ".join(f"{v:.2f}" for v in B[:3]), " ".join(f"{v:.2f}" for v in FAR[:3])
 )
 RANGE_M = 0.022
+#: The range stays 2 mm long whatever the arm does, so the correction would grow every
+#: cycle to the end, and the last cycles' increments (which the final truth and the
+#: bridge's last cycle state need not share: two streams) would decide the commanded-pose
+#: check (0.39 and 3.0 mm off in two runs of 2026-12-16). A total cap the correction
+#: reaches within a few cycles leaves the last increments zero.
+TOTAL_CAP = ("--total-cap-mm", "1.0")
 # design.md "Topic and Service name mapping": <domain>/<topic>/<DDS type>/<type hash>;
 # the hash is the one ROS 2 Jazzy publishes for geometry_msgs/msg/PoseStamped
 COMMANDED = (
@@ -106,7 +112,7 @@ def test_a_signed_ros2_range_moves_the_emulated_arm_through_a_keystore_gateway(t
             [sys.executable, "-m", "gateway.cli", "--port", emulator.info["serial"],
              "--clock", "wall", "--robot", "arm3", "--sources", "ultrasound/ros2-range",
              "--json-summary", "--connect", f"tcp/127.0.0.1:{bport}",
-             "--keystore", str(keys.role_dir("gateway"))],
+             "--keystore", str(keys.role_dir("gateway")), *TOTAL_CAP],
             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
         )  # fmt: skip
         assert emulator.wait(120) == 0
