@@ -146,16 +146,44 @@ class PacedPair:
         """Run ``cycles`` controller cycles, everything on the line in between."""
         start = self.controller.cycle
         for k in range(start + 1, start + cycles + 1):
-            boundary = k * CYCLE
-            while self._queue and self._queue[0][0] <= boundary:
-                when, _, what, data = heapq.heappop(self._queue)
-                self.now = max(self.now, when)
-                self._handle(what, data)
-                self._pump()
-            self.now = boundary
+            self._until(k * CYCLE)
             self.session.run_cycle(self.now)
             self.session.tick(self.now)
             self._pump()
+
+    def run_late(self, late_s: float) -> float:
+        """Run the next cycle ``late_s`` late: from its boundary on the controller is
+        paused (reads nothing, runs no timer), then, as the emulator's runner does, it
+        reads what came, runs its timers and runs the cycle. Returns when it woke."""
+        boundary = (self.controller.cycle + 1) * CYCLE
+        woke = boundary + late_s
+        held = self._until(woke, controller_paused_after=boundary)
+        for what, data in held:
+            self._handle(what, data)
+        self.session.tick(woke)
+        self.session.started_late_s = late_s
+        self.session.run_cycle(woke)
+        self.session.started_late_s = 0.0
+        self.session.tick(woke)
+        self._pump()
+        return woke
+
+    def _until(self, t: float, controller_paused_after: float | None = None) -> list:
+        """Handle everything on the line up to ``t``; the controller's own events after
+        ``controller_paused_after`` are returned instead (what a paused controller finds
+        when it wakes). Leaves ``now`` at ``t``."""
+        held = []
+        while self._queue and self._queue[0][0] <= t:
+            when, _, what, data = heapq.heappop(self._queue)
+            paused = controller_paused_after is not None and when > controller_paused_after
+            if paused and what in ("to_controller", "tick_controller"):
+                held.append((what, data))
+                continue
+            self.now = max(self.now, when)
+            self._handle(what, data)
+            self._pump()
+        self.now = t
+        return held
 
     def host_send(self, message: Message) -> None:
         """The host sends ``message`` now."""

@@ -5,9 +5,7 @@ LNK-11). Virtual time, on tests/paced_pair.py's line model."""
 
 from __future__ import annotations
 
-import heapq
-
-from tests.paced_pair import CYCLE, PacedPair
+from tests.paced_pair import PacedPair
 from tests.test_protocol_v2_findings import ONE
 from valter.protocol.ddcmp import ControlFrame, ControlType, DataFrame, Framer
 
@@ -24,32 +22,6 @@ class Watched(PacedPair):
         if direction == "to_host":
             self.written += [(self.now, f) for f in self._framer.feed(data)]
         super()._write(direction, data)
-
-    def run_late(self, late_s: float) -> float:
-        """The next boundary runs ``late_s`` late: from that boundary on the controller is
-        paused (reads nothing, runs no timer), then, as the emulator's runner does, it reads
-        what came, runs its timers and runs the cycle. Returns when it woke."""
-        boundary = (self.controller.cycle + 1) * CYCLE
-        woke = boundary + late_s
-        held = []
-        while self._queue and self._queue[0][0] <= woke:
-            when, _, what, data = heapq.heappop(self._queue)
-            if when > boundary and what in ("to_controller", "tick_controller"):
-                held.append((what, data))
-                continue
-            self.now = max(self.now, when)
-            self._handle(what, data)
-            self._pump()
-        self.now = woke
-        for what, data in held:
-            self._handle(what, data)
-        self.session.tick(woke)
-        self.session.started_late_s = late_s
-        self.session.run_cycle(woke)
-        self.session.started_late_s = 0.0
-        self.session.tick(woke)
-        self._pump()
-        return woke
 
 
 def test_after_a_pause_the_late_request_carries_the_ack_at_9600_baud() -> None:

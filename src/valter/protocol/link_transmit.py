@@ -38,7 +38,7 @@ class LinkTransmitter:
     #: when the owner's next data message is scheduled (a controller's next CYCLE_REQUEST,
     #: s on the link's clock), if it knows: an ACK falling due less than its wire time
     #: before it is held for it (LNK-11's MAY); sending any data message clears it
-    data_due: float | None = None
+    data_due: float | None
 
     @property
     def outstanding(self) -> int:
