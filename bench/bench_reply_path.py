@@ -6,7 +6,8 @@ cumulative mode, wall-clock sample choice) is fed CYCLE_REQUEST frames by a cont
 :class:`valter.protocol.Link` in the same thread; its replies go to an in-memory line. Per
 request: three ultrasound samples come and are checked as the loop's sample tick checks
 them between requests, the loop sleeps (or not), the request is fed to ``_on_data``
-(link, session, the sample's freshness, :meth:`Corrector.step`, ALTER_DATA encoded), and
+(link, session, the sample's freshness, :meth:`Corrector.step` with the reply computed
+ahead at the quiet window's start as the loop computes it, ALTER_DATA encoded), and
 the daemon's after-reply work runs (accounting, next-cycle preparation, samples, garbage
 collection). A sample that came during the sleep would not be checked on the reply
 path either: the loop checks samples only between requests (gateway.loop).
@@ -26,6 +27,7 @@ import time
 import numpy as np
 
 from bench.gateway_rig import steady_sample
+from gateway.next_request import QUIET_BEFORE_REQUEST_NS
 
 TITLE = "Gateway reply path (in-process)"
 
@@ -102,8 +104,13 @@ def _harness(cycle_us: int):
     def one(cycle: int, gap_s: float = 0.0) -> None:
         gw.intake.take(sample() for _ in range(3))
         gw.intake.drain()  # what the loop's sample tick does (gateway.loop)
-        if gap_s:
-            time.sleep(gap_s)
+        # the cut-off: the reply computed ahead at the quiet window's start, as the loop does
+        quiet_s = min(gap_s, QUIET_BEFORE_REQUEST_NS / 1e9)
+        if gap_s > quiet_s:
+            time.sleep(gap_s - quiet_s)
+        gw._propose()
+        if quiet_s:
+            time.sleep(quiet_s)
         first = (2 * cycle) % 6
         joints = tuple(q[(first + i) % 6] for i in range(2))
         ctl.send(CycleRequest(cycle & 0xFFFF, first_joint=first, joints=joints).encode(), 0.0)

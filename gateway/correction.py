@@ -47,6 +47,14 @@ instead of the request's own changes J by the change of that rate in one cycle, 
 the wire's 0.01 mm. A request for a cycle that was not prepared (the first, or after a
 gap) is prepared in the reply path, flagged ``prepared_late``.
 
+Computed ahead (wall clock): once the sample a request will be answered with is known (the
+quiet window's cut-off, gateway.sample_feed), :meth:`Corrector.propose` computes its reply;
+the request then only checks that it is the cycle prepared for, that its sample is that one
+and that nothing in the corrector changed since, and sends it. The reply is the one
+:meth:`Corrector.step` would compute at the request (one computation, :meth:`_compute`,
+and one commit for both), so ``--replay`` and lockstep runs, which never propose, give the
+same replies.
+
 Without a valid measurement the corrector holds: no change, so cumulative sends zero and
 non-cumulative repeats the offset.
 
@@ -182,6 +190,11 @@ class Corrector:
         #: the PV law's integrated offset, WORLD axes, mm and deg
         self.world_offset = [0.0] * 6
         self.roll_total_deg = 0.0
+        #: counts every change of the state a reply is computed from (:meth:`propose`)
+        self._generation = 0
+        self._ahead: _Step | None = None
+        #: replies sent as :meth:`propose` computed them
+        self.ahead_used = 0
 
     def prepare_roll(self, joints_deg) -> None:
         """Compute the null-space roll velocity (eq. 6's secondary term) at ``joints_deg``
@@ -190,6 +203,7 @@ class Corrector:
         rolled = self.lin.roll_velocity(joints_deg)
         if rolled is not None:
             self._roll_qdot, self._phi = rolled
+            self._generation += 1
 
     def linearize(self, joints_deg, cycle: int) -> Prepared:
         """Linearise the correction at ``joints_deg`` (degrees) for the request of
@@ -204,15 +218,43 @@ class Corrector:
         self.prepared = self.lin.prepare(
             joints_deg, cycle, surface, self._roll_qdot, self.roll_total_deg, self.total
         )
+        self._generation += 1
         return self.prepared
+
+    def propose(self, measurement: Measurement) -> None:
+        """Compute ahead the reply to the request the linearisation was prepared for, with
+        ``measurement`` (wall clock: in the quiet window before that request, once no
+        other sample will be checked). :meth:`step` sends it unchanged when it is called
+        for that cycle with that measurement and nothing in the corrector changed since;
+        else it computes the reply itself. No-op until the linearisation is prepared."""
+        prep = self.prepared
+        if prep is not None and self._correct:
+            self._ahead = self._compute(None, measurement, prep.cycle)
 
     def step(self, joints_deg, measurement: Measurement | None, cycle: int) -> Correction:
         """The reply to the request of ``cycle``: with the linearisation prepared for it,
-        else prepared now at ``joints_deg`` (degrees)."""
+        else prepared now at ``joints_deg`` (degrees); computed ahead when
+        :meth:`propose` could."""
         key = cycle & 0xFFFF
-        previous, before = self.total, self.world_offset
+        ahead, self._ahead = self._ahead, None
+        if (
+            ahead is None or ahead.cycle != key or ahead.measurement is not measurement
+            or ahead.generation != self._generation
+        ):  # fmt: skip
+            ahead = self._compute(joints_deg, measurement, cycle)
+        else:
+            self.ahead_used += 1
+        return self._commit(ahead, joints_deg)
+
+    def _compute(self, joints_deg, measurement: Measurement | None, cycle: int) -> _Step:
+        """The reply to ``cycle`` and the state after it, from the state now (changes
+        nothing but a late linearisation); ``joints_deg`` None: the linearisation is
+        prepared for ``cycle`` and the measurement is not None (:meth:`propose`)."""
+        key = cycle & 0xFFFF
+        previous = total = self.total
+        world = self.world_offset
         flags: tuple[str, ...] = ()
-        inputs = error_map = incidence = None
+        inputs = error_map = incidence = observed = None
         roll = predicted = 0.0
         if measurement is None:
             flags = ("hold",)
@@ -224,17 +266,15 @@ class Corrector:
             if prep is None or prep.cycle != key:
                 prep = self.linearize(joints_deg, cycle)
                 flags = ("prepared_late",)
-            surface = self.surface
-            surface.answered(key, joints_deg)
             taken = measurement.cycle
             if taken is not None:
-                surface.observed(taken & 0xFFFF, measurement.standoff_mm, measurement.amplitude)
+                observed = (taken & 0xFFFF, measurement.standoff_mm, measurement.amplitude)
                 age = (cycle - taken) & 0xFFFF
                 ranges = prep.range_change
                 predicted = ranges[age] if age < len(ranges) else 0.0
             e_s = measurement.standoff_mm - self._standoff_mm + predicted
             t_u, t_v = measurement.tilt_deg or prep.tilt_deg
-            world = _integrate(before, prep.gain, prep.roll, e_s, t_u, t_v)
+            world = _integrate(world, prep.gain, prep.roll, e_s, t_u, t_v)
             mode = world if prep.nominal_t is None else rotate(prep.nominal_t, world)
             m0, m1, m2, m3, m4, m5 = mode
             wanted = [
@@ -248,24 +288,53 @@ class Corrector:
                 flags += ("step_clamped",) * clamped_step + ("total_clamped",) * clamped_total
                 sent = [t / s for t, s in zip(total, SCALE, strict=True)]
                 world = from_mode(sent, prep.nominal)
-            self.total, self.world_offset = total, world
             roll = prep.roll_deg
-            self.roll_total_deg += roll
             inputs, error_map = (e_s, t_u, t_v), prep.error
             used_joints, incidence = prep.joints_deg, prep.incidence_deg
-        after = self.world_offset
-        self.surface.sent((after[0] - before[0], after[1] - before[1], after[2] - before[2]))
-        t0, t1, t2, t3, t4, t5 = total = self.total
+        t0, t1, t2, t3, t4, t5 = total
         if self._cumulative:
             p0, p1, p2, p3, p4, p5 = previous
             t0, t1, t2, t3, t4, t5 = t0 - p0, t1 - p1, t2 - p2, t3 - p3, t4 - p4, t5 - p5
         reply = AlterData(
             cycle & 0xFF, t0 / _MM, t1 / _MM, t2 / _MM, t3 / _DEG, t4 / _DEG, t5 / _DEG
         )
-        return Correction(
+        correction = Correction(
             reply, previous, total, inputs, error_map, self._phi, roll, used_joints, flags,
             incidence, predicted,
         )  # fmt: skip
+        return _Step(key, measurement, self._generation, correction, world, observed)
+
+    def _commit(self, done: _Step, joints_deg) -> Correction:
+        """Make ``done`` the corrector's state: the offset sent, the WORLD integrator, the
+        roll so far, and what the surface estimator is told (the joints the request was
+        answered at, the sample's surface point, the offset's change)."""
+        correction = done.correction
+        before = self.world_offset
+        if correction.inputs is not None:
+            self.surface.answered(done.cycle, joints_deg)
+            if done.observed is not None:
+                self.surface.observed(*done.observed)
+            self.roll_total_deg += correction.roll_deg
+        after = done.world
+        self.total, self.world_offset = correction.after, after
+        self._generation += 1
+        self.surface.sent((after[0] - before[0], after[1] - before[1], after[2] - before[2]))
+        return correction
+
+
+@dataclass(frozen=True, slots=True)
+class _Step:
+    """One cycle computed (:meth:`Corrector._compute`): the request's cycle (mod 2**16),
+    the measurement used, the corrector's :attr:`Corrector._generation` it was computed
+    from, the correction, the WORLD offset after it (mm, deg) and the sample's surface
+    point for the estimator (its cycle, standoff in mm, amplitude; None: none)."""
+
+    cycle: int
+    measurement: Measurement | None
+    generation: int
+    correction: Correction
+    world: list[float]
+    observed: tuple[int, float, float] | None
 
 
 def _integrate(

@@ -107,6 +107,11 @@ class SampleIntake:
         gate = self.gate
         return gate.fresh(gate.latest, now_ns=now_ns, max_age_ns=max_age_ns)
 
+    def latest(self) -> Measurement | None:
+        """The latest sample that passed the check, fresh or not; nothing is counted (the
+        request's :meth:`latest_valid` decides whether it is used)."""
+        return self.gate.latest
+
     def drain(self, budget_ns: int | None = None) -> bool:
         """Check and record the queued samples, oldest first, for at most ``budget_ns``
         (None: all). True if samples remain."""

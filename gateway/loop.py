@@ -13,7 +13,9 @@ samples (polled and checked), a garbage collection, the status queries and the r
 chunk check.
 
 Samples are polled and checked only between requests, and when is
-:class:`gateway.sample_feed.SampleFeed`'s rule.
+:class:`gateway.sample_feed.SampleFeed`'s rule. After the last check before a request (the
+cut-off) its reply is computed ahead (:meth:`gateway.reply.ReplyPath.propose`), so the
+request finds it ready unless a sample or the corrector changed since.
 
 A lost port closes the transport and reopens the same path with exponential backoff
 (gateway.port), then restarts the link; a link restart or ALTER_END from the controller drops the
@@ -100,7 +102,7 @@ class Gateway(Dispatch):
             self.intake, lambda: self.books.telemetry.poll() if self.books.telemetry else (),
             self.slack, self.next_request,
             lambda s, name, f: self._loop.call_later(s, self.times.timed, name, f),
-            lambda: self.session.alter is not None,
+            lambda: self.session.alter is not None, self._propose,
         )  # fmt: skip
         self.wait = LockstepWait(
             self.intake, self.samples.poll, lambda s, f: self._loop.call_later(s, f),
@@ -275,6 +277,13 @@ class Gateway(Dispatch):
         self._flush()
 
     # --- work in the slack -----------------------------------------------------------
+    def _propose(self) -> None:
+        """After the cut-off's check: the next reply computed ahead with the latest checked
+        sample (gateway.reply); the request uses it only if its own choice is that sample,
+        still fresh when it is read (so nothing is counted here)."""
+        if self.session.alter is not None:
+            self.path.propose(self.intake.latest())
+
     def _account(self) -> bool:
         end = time.monotonic_ns() + SLICE_BUDGET_NS
         while self._records and time.monotonic_ns() <= end:
@@ -315,6 +324,7 @@ class Gateway(Dispatch):
     def summary(self) -> dict:
         return self.books.summary(
             replies_written=self.path.replies,
+            replies_computed_ahead=self.path.computed_ahead,
             samples_rejected_unrecorded=self.intake.unrecorded,
             **self.slack.summary(),
             **self._trim.summary(),

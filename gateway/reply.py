@@ -66,20 +66,21 @@ class ReplyPath:
         self._unprepared: deque[tuple[int, list[float]]] = deque()
         #: the first of them has its redundancy term (:meth:`prepare_step`)
         self._rolled = False
+        self._ahead_ended = 0  # replies computed ahead by the sessions that ended
 
     def on_start(self, start: AlterStart, deadline_s: float) -> None:
         """ALTER_START: a new session (the host deadline ``deadline_s`` in s from a
         request's last byte); the corrector waits for the LOCATION_REPORT."""
         self.start, self.deadline_s = start, deadline_s
         self.session += 1
-        self.corrector = None
+        self._drop_corrector()
         self._unprepared.clear()
         self._rolled = False
 
     def on_end(self) -> None:
         """The session ended: no replies until the next ALTER_START."""
         self.start = None
-        self.corrector = None
+        self._drop_corrector()
         self._unprepared.clear()
         self._rolled = False
 
@@ -138,6 +139,23 @@ class ReplyPath:
             start, self.deadline_s, self.session,
         )  # fmt: skip
         return reply, record
+
+    def propose(self, m: Measurement | None) -> None:
+        """Compute the next request's reply ahead with sample ``m``, when the preparation
+        for it is done (:meth:`gateway.correction.Corrector.propose`; :meth:`on_request`
+        sends it if still valid)."""
+        if self.corrector is not None and m is not None and not self._unprepared:
+            self.corrector.propose(m)
+
+    @property
+    def computed_ahead(self) -> int:
+        """Replies of this run sent as :meth:`propose` computed them."""
+        return self._ahead_ended + (self.corrector.ahead_used if self.corrector else 0)
+
+    def _drop_corrector(self) -> None:
+        if self.corrector is not None:
+            self._ahead_ended += self.corrector.ahead_used
+        self.corrector = None
 
     def prepare_next(self) -> None:
         """The redundancy term and the linearisation for the cycle after each reply not

@@ -39,7 +39,9 @@ CallLater = Callable[[float, str, Callable[[], None]], object]
 
 class SampleFeed:
     """Polls ``source`` (the samples received since its last call) into ``intake``; the
-    checks run as ``slack`` items. ``active``: whether an ALTER session runs."""
+    checks run as ``slack`` items. ``active``: whether an ALTER session runs;
+    ``after_cutoff``: a slack item that follows the cut-off's check (the loop computes the
+    next reply ahead then: its sample is known)."""
 
     def __init__(
         self,
@@ -49,9 +51,11 @@ class SampleFeed:
         next_request: NextRequest,
         call_later: CallLater,
         active: Callable[[], bool],
+        after_cutoff: Callable[[], None] | None = None,
     ) -> None:
         self.intake, self.source, self.slack = intake, source, slack
         self.next_request, self.call_later, self.active = next_request, call_later, active
+        self._at_cutoff = (self.drain,) if after_cutoff is None else (self.drain, after_cutoff)
         self._tick: Any = None  # the loop's next sample tick (a timer handle) and its work
         self._tick_work: Callable[[], None] | None = None
 
@@ -100,4 +104,4 @@ class SampleFeed:
 
     def cutoff(self) -> None:
         if self.active():
-            self.slack.add(self.drain)
+            self.slack.add(*self._at_cutoff)

@@ -102,6 +102,36 @@ def test_wall_clock_session_recovery_shutdown_and_replay(rig):
     assert run.returncode == 0 and result["reproduced"] and result["replies"] == 50
 
 
+def test_requests_on_the_controllers_grid_get_replies_computed_ahead_and_replay(rig):
+    """docs/gateway.md, sample choice: at the cut-off before a request its reply is computed
+    ahead with the sample the request will get, and sent unchanged (the summary's
+    ``replies_computed_ahead``); the replies are the ones computed at the request, so the
+    replay, which never computes ahead, reproduces every one."""
+    controller, _start, zport, record = rig
+    gateway = gateway_up(rig, "--max-age-ms", "2000")
+    sensor = Sensor(zport)
+    time.sleep(0.5)  # the Zenoh link between the two sessions
+    try:
+        controller.start_alter(mode=3)
+        t0, replies = time.monotonic() + 0.1, []
+        for cycle in range(40):  # on the 28 ms grid; the sample well before the cut-off
+            time.sleep(max(0.0, t0 + 0.028 * cycle - 0.018 - time.monotonic()))
+            sensor.sample(23.0 - 0.02 * cycle)
+            time.sleep(max(0.0, t0 + 0.028 * cycle - time.monotonic()))
+            replies.append(controller.request(cycle))
+        assert [r.cycle for r in replies] == list(range(40))
+        assert any(r.dx != 0.0 or r.dy != 0.0 for r in replies)
+        code, summary = stop_gateway(gateway)
+    finally:
+        sensor.close()
+    assert code == 0 and summary["replies_written"] == 40
+    # the first is answered before the grid is known; a VM pause may cost a few more
+    assert summary["replies_computed_ahead"] >= 20, summary["replies_computed_ahead"]
+    run = replay(record, "--json-summary")
+    result = json.loads(run.stdout)
+    assert run.returncode == 0 and result["reproduced"] and result["replies"] == 40
+
+
 def test_bad_sensor_data_holds_then_ends_alter(rig):
     controller, _start, _zport, record = rig
     gateway, sensor = gateway_and_sensor(rig, "--max-age-ms", "50", "--hold-limit-ms", "300")
