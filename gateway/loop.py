@@ -102,7 +102,7 @@ class Gateway(Dispatch):
             self.intake, lambda: self.books.telemetry.poll() if self.books.telemetry else (),
             self.slack, self.next_request,
             lambda s, name, f: self._loop.call_later(s, self.times.timed, name, f),
-            lambda: self.session.alter is not None, self._propose,
+            lambda: self.session.alter is not None, self.path.propose,
         )  # fmt: skip
         self.wait = LockstepWait(
             self.intake, self.samples.poll, lambda s, f: self._loop.call_later(s, f),
@@ -277,13 +277,6 @@ class Gateway(Dispatch):
         self._flush()
 
     # --- work in the slack -----------------------------------------------------------
-    def _propose(self) -> None:
-        """After the cut-off's check: the next reply computed ahead with the latest checked
-        sample (gateway.reply); the request uses it only if its own choice is that sample,
-        still fresh when it is read (so nothing is counted here)."""
-        if self.session.alter is not None:
-            self.path.propose(self.intake.latest())
-
     def _account(self) -> bool:
         end = time.monotonic_ns() + SLICE_BUDGET_NS
         while self._records and time.monotonic_ns() <= end:
@@ -323,8 +316,7 @@ class Gateway(Dispatch):
 
     def summary(self) -> dict:
         return self.books.summary(
-            replies_written=self.path.replies,
-            replies_computed_ahead=self.path.computed_ahead,
+            **self.path.summary(),
             samples_rejected_unrecorded=self.intake.unrecorded,
             **self.slack.summary(),
             **self._trim.summary(),

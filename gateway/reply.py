@@ -147,10 +147,11 @@ class ReplyPath:
         if self.corrector is not None and m is not None and not self._unprepared:
             self.corrector.propose(m)
 
-    @property
-    def computed_ahead(self) -> int:
-        """Replies of this run sent as :meth:`propose` computed them."""
-        return self._ahead_ended + (self.corrector.ahead_used if self.corrector else 0)
+    def summary(self) -> dict[str, int]:
+        """The replies of this run, and of them those sent as :meth:`propose` computed
+        them (the summary's ``replies_written``, ``replies_computed_ahead``)."""
+        ahead = self._ahead_ended + (self.corrector.ahead_used if self.corrector else 0)
+        return {"replies_written": self.replies, "replies_computed_ahead": ahead}
 
     def _drop_corrector(self) -> None:
         if self.corrector is not None:

@@ -24,12 +24,15 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable, Iterable
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from gateway.intake import SampleIntake
 from gateway.next_request import NextRequest
 from gateway.slack import SLICE_BUDGET_NS, Slack
 from gateway.telemetry import POLL_LIMIT, SensorMessage
+
+if TYPE_CHECKING:
+    from gateway.correction import Measurement
 
 #: poll only while fewer samples than this wait to be checked (one poll's worth)
 REFILL_BELOW = POLL_LIMIT
@@ -40,8 +43,8 @@ CallLater = Callable[[float, str, Callable[[], None]], object]
 class SampleFeed:
     """Polls ``source`` (the samples received since its last call) into ``intake``; the
     checks run as ``slack`` items. ``active``: whether an ALTER session runs;
-    ``after_cutoff``: a slack item that follows the cut-off's check (the loop computes the
-    next reply ahead then: its sample is known)."""
+    ``propose``: given the latest checked sample in the slack item that follows the
+    cut-off's check, to compute the next reply ahead (its sample is then known)."""
 
     def __init__(
         self,
@@ -51,11 +54,12 @@ class SampleFeed:
         next_request: NextRequest,
         call_later: CallLater,
         active: Callable[[], bool],
-        after_cutoff: Callable[[], None] | None = None,
+        propose: Callable[[Measurement | None], None] | None = None,
     ) -> None:
         self.intake, self.source, self.slack = intake, source, slack
         self.next_request, self.call_later, self.active = next_request, call_later, active
-        self._at_cutoff = (self.drain,) if after_cutoff is None else (self.drain, after_cutoff)
+        self._propose = propose
+        self._at_cutoff = (self.drain,) if propose is None else (self.drain, self.propose)
         self._tick: Any = None  # the loop's next sample tick (a timer handle) and its work
         self._tick_work: Callable[[], None] | None = None
 
@@ -105,3 +109,9 @@ class SampleFeed:
     def cutoff(self) -> None:
         if self.active():
             self.slack.add(*self._at_cutoff)
+
+    def propose(self) -> None:
+        """After the cut-off's check: the latest checked sample to ``propose``, fresh or
+        not (the request decides whether it is used; nothing is counted here)."""
+        if self._propose is not None:
+            self._propose(self.intake.latest())

@@ -168,7 +168,7 @@ def test_the_cutoffs_check_stops_after_one_slice_in_the_quiet_window() -> None:
         gw.slack.run_one()
         assert len(gw.intake) > 0, "the flood fitted in one slice: the test proves nothing"
         # what follows the cut-off's check is the next reply computed ahead, not more checks
-        assert gw.slack.next_name() == "_propose"
+        assert gw.slack.next_name() == "propose"
         gw.slack.run_one()
         assert gw.slack.pending == 0, f"{gw.slack.next_name()} queued inside the quiet window"
         gw.next_request.due_soon = lambda now_ns: False  # type: ignore[method-assign]
