@@ -5,9 +5,11 @@ null-space roll and the cylinder estimator, WORLD cumulative mode, wall-clock sa
 choice) with ``time.perf_counter_ns`` around each phase of one request's answer, nested as
 they run: the link and session decode (``HostSession.feed`` up to the request event), the
 sample choice (``SampleIntake.latest_valid``: its freshness only), ``ReplyPath.on_request``
-and inside it ``Corrector.step`` and its clamp (``clamp_to_caps``), and the reply's encoding and
-queueing (``HostSession.reply``). "Other" is the whole ``_on_data`` less the phases (the
-dispatch, the write, the record, the timer). The after-reply work
+and inside it ``Corrector.step`` (which sends the reply computed ahead), and the reply's
+encoding and queueing (``HostSession.reply``). "Other" is the whole ``_on_data`` less the
+phases (the dispatch, the write, the record, the timer). Before the request, at the quiet
+window's cut-off, ``Corrector.propose`` computes the reply ahead with its clamp
+(``clamp_to_caps``), as the loop does. The after-reply work
 (``ReplyPath.prepare_step``, in two halves: the redundancy term, then the estimator's
 update, the prediction table and the linearisation) is timed too: it is what the slack
 does so that the reply does not.
@@ -40,10 +42,12 @@ PHASES = (
     ("sample choice", "intake", "latest_valid"),
     ("ReplyPath.on_request", "path", "on_request"),
     ("  Corrector.step", "path.corrector", "step"),
-    ("    clamp_to_caps", "module:gateway.correction", "clamp_to_caps"),
     ("reply encode + queue", "session", "reply"),
+    ("before the request, at the cut-off: Corrector.propose", "path.corrector", "propose"),
+    ("  clamp_to_caps (in propose; in step if nothing was proposed)",
+     "module:gateway.correction", "clamp_to_caps"),
     ("after the reply: prepare_step (each half)", "path", "prepare_step"),
-)
+)  # fmt: skip
 
 
 def _owner(gw, path: str):
