@@ -11,6 +11,8 @@ import time
 from pathlib import Path
 from xml.etree import ElementTree as ET
 
+import pytest
+
 from tests.conformance_controller import controller_running
 from tests.scheduling import realtime
 from valter.conformance.rules import checks_of
@@ -61,6 +63,9 @@ def vendor_run(
     return suite.returncode, ET.parse(junit).getroot(), out, late_ms
 
 
+# its timing verdicts judge the processes: run alone (make test); under a second worker's load
+# the emulator's requests came 5.7 ms late while its own lateness figure stayed under 5 ms
+@pytest.mark.wallclock
 def test_every_verdict_names_a_rule_of_the_spec_and_the_exit_code_matches(tmp_path):
     # the test PC pauses 300 ms mid-run (README: "reports a paused machine as inconclusive
     # (exit 3) rather than as a failure"); the controller may time out (CYC-5 stops the
