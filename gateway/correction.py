@@ -190,8 +190,8 @@ class Corrector:
         #: the PV law's integrated offset, WORLD axes, mm and deg
         self.world_offset = [0.0] * 6
         self.roll_total_deg = 0.0
-        #: counts every change of the state a reply is computed from (:meth:`propose`)
-        self._generation = 0
+        #: the reply :meth:`propose` computed; dropped by any change of the state it was
+        #: computed from (the roll, the linearisation, a reply sent)
         self._ahead: _Step | None = None
         #: replies sent as :meth:`propose` computed them
         self.ahead_used = 0
@@ -203,7 +203,7 @@ class Corrector:
         rolled = self.lin.roll_velocity(joints_deg)
         if rolled is not None:
             self._roll_qdot, self._phi = rolled
-            self._generation += 1
+            self._ahead = None
 
     def linearize(self, joints_deg, cycle: int) -> Prepared:
         """Linearise the correction at ``joints_deg`` (degrees) for the request of
@@ -218,7 +218,7 @@ class Corrector:
         self.prepared = self.lin.prepare(
             joints_deg, cycle, surface, self._roll_qdot, self.roll_total_deg, self.total
         )
-        self._generation += 1
+        self._ahead = None
         return self.prepared
 
     def propose(self, measurement: Measurement) -> None:
@@ -237,10 +237,7 @@ class Corrector:
         :meth:`propose` could."""
         key = cycle & 0xFFFF
         ahead, self._ahead = self._ahead, None
-        if (
-            ahead is None or ahead.cycle != key or ahead.measurement is not measurement
-            or ahead.generation != self._generation
-        ):  # fmt: skip
+        if ahead is None or ahead.cycle != key or ahead.measurement is not measurement:
             ahead = self._compute(joints_deg, measurement, cycle)
         else:
             self.ahead_used += 1
@@ -302,7 +299,7 @@ class Corrector:
             reply, previous, total, inputs, error_map, self._phi, roll, used_joints, flags,
             incidence, predicted,
         )  # fmt: skip
-        return _Step(key, measurement, self._generation, correction, world, observed)
+        return _Step(key, measurement, correction, world, observed)
 
     def _commit(self, done: _Step, joints_deg) -> Correction:
         """Make ``done`` the corrector's state: the offset sent, the WORLD integrator, the
@@ -317,7 +314,6 @@ class Corrector:
             self.roll_total_deg += correction.roll_deg
         after = done.world
         self.total, self.world_offset = correction.after, after
-        self._generation += 1
         self.surface.sent((after[0] - before[0], after[1] - before[1], after[2] - before[2]))
         return correction
 
@@ -325,13 +321,12 @@ class Corrector:
 @dataclass(frozen=True, slots=True)
 class _Step:
     """One cycle computed (:meth:`Corrector._compute`): the request's cycle (mod 2**16),
-    the measurement used, the corrector's :attr:`Corrector._generation` it was computed
-    from, the correction, the WORLD offset after it (mm, deg) and the sample's surface
-    point for the estimator (its cycle, standoff in mm, amplitude; None: none)."""
+    the measurement used, the correction, the WORLD offset after it (mm, deg) and the
+    sample's surface point for the estimator (its cycle, standoff in mm, amplitude;
+    None: none)."""
 
     cycle: int
     measurement: Measurement | None
-    generation: int
     correction: Correction
     world: list[float]
     observed: tuple[int, float, float] | None

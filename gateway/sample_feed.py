@@ -54,12 +54,11 @@ class SampleFeed:
         next_request: NextRequest,
         call_later: CallLater,
         active: Callable[[], bool],
-        propose: Callable[[Measurement | None], None] | None = None,
+        propose: Callable[[Measurement | None], None],
     ) -> None:
         self.intake, self.source, self.slack = intake, source, slack
         self.next_request, self.call_later, self.active = next_request, call_later, active
         self._propose = propose
-        self._at_cutoff = (self.drain,) if propose is None else (self.drain, self.propose)
         self._tick: Any = None  # the loop's next sample tick (a timer handle) and its work
         self._tick_work: Callable[[], None] | None = None
 
@@ -108,10 +107,9 @@ class SampleFeed:
 
     def cutoff(self) -> None:
         if self.active():
-            self.slack.add(*self._at_cutoff)
+            self.slack.add(self.drain, self.propose)
 
     def propose(self) -> None:
         """After the cut-off's check: the latest checked sample to ``propose``, fresh or
         not (the request decides whether it is used; nothing is counted here)."""
-        if self._propose is not None:
-            self._propose(self.intake.latest())
+        self._propose(self.intake.latest())
