@@ -123,11 +123,17 @@ def test_the_first_request_of_a_session_gets_a_sample_polled_after_alter_start()
         loop.close()
 
 
-def test_the_cutoff_polls_and_checks_at_the_quiet_windows_start_and_not_after_the_session() -> None:
+def test_the_cutoff_polls_and_checks_at_the_quiet_windows_start_and_not_after_the_session(
+    monkeypatch,
+) -> None:
     """Each reply arms the cut-off; when it fires, the samples that came are polled and
     checked (so the request after it uses them), and not once ALTER is over. No test in
     the change fired a cut-off: making SampleFeed.cutoff a no-op left them all green."""
     from gateway.next_request import QUIET_BEFORE_REQUEST_NS
+
+    # the one-slice rule is the next test's; here a loaded machine's slow first checks
+    # (three in over 0.5 ms, seen once under two workers) must not leave a sample over
+    monkeypatch.setattr("gateway.sample_feed.SLICE_BUDGET_NS", 10**9)
 
     gw = Gateway(build_config({"port": "mem"}))
     gw._loop, gw._stop = loop, _ = asyncio.new_event_loop(), asyncio.Event()
