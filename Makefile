@@ -29,10 +29,11 @@ format: $(STAMP)
 	$(BIN)/ruff check --fix .
 
 # two phases: the suite on $(WORKERS) workers, then alone the tests whose verdicts judge
-# processes on the wall clock (a second worker's load would starve them)
+# processes on the wall clock (a second worker's load would starve them); the slowest tests
+# are listed, so a log shows where the suite's time goes
 test: lint
-	$(BIN)/python -m pytest -n $(WORKERS) --dist loadgroup -m 'not fuzz and not wallclock' $(ARGS)
-	$(BIN)/python -m pytest -m 'wallclock and not fuzz' $(ARGS)
+	$(BIN)/python -m pytest -n $(WORKERS) --dist loadgroup -m 'not fuzz and not wallclock' --durations=25 $(ARGS)
+	$(BIN)/python -m pytest -m 'wallclock and not fuzz' --durations=8 $(ARGS)
 
 fuzz: $(STAMP)
 	VALTER_FUZZ=1 $(BIN)/python -m pytest -m 'fuzz or not fuzz' -p no:cacheprovider tests/test_fuzz_codec.py $(ARGS)

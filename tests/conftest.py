@@ -10,16 +10,26 @@ import pytest
 
 from tests.gateway_process_rig import rig  # noqa: F401 (the gateway process tests' fixture)
 
-#: the session fixtures below cost tens of seconds each: under pytest-xdist (``make test``
-#: runs two workers) every test that uses one goes to the same worker, so each runs once
-SHARED_RUNS = ("demo_run", "panel_e2e")
+#: fixtures that cost tens of seconds each (lockstep demos, end-to-end scans): under
+#: pytest-xdist (``make test`` runs two workers) a session- or module-scoped fixture runs
+#: once per worker that gets a test using it, so the tests that use one of these go to one
+#: worker (the security loop's two runs were once made on both, 50 s of a worker)
+SESSION_RUNS = ("demo_run", "panel_e2e")  # below
+MODULE_RUNS = (
+    "baseline", "attacked",  # tests/test_security_loop.py
+    "rod",  # tests/test_register_cli.py
+    "runs",  # tests/test_gateway_emulator.py
+)  # fmt: skip
 
 
 def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
     for item in items:
-        for name in SHARED_RUNS:
-            if name in getattr(item, "fixturenames", ()):
-                item.add_marker(pytest.mark.xdist_group(name))
+        used = set(getattr(item, "fixturenames", ()))
+        session = [name for name in SESSION_RUNS if name in used]
+        if session:
+            item.add_marker(pytest.mark.xdist_group(session[0]))
+        elif used.intersection(MODULE_RUNS):
+            item.add_marker(pytest.mark.xdist_group(item.module.__name__))
 
 
 @pytest.fixture(scope="session")
