@@ -27,9 +27,13 @@ Topics, each message a JSON object (schemas below, or the bus payload's own):
 ``/sensor`` holds every accepted sample and a bounded sample of the rejected ones
 (:mod:`gateway.intake`); the counts of all of them are in the summary.
 
-Chunks are flushed at least every 0.5 s (the recorder's own rule, checked on each write
-and by the gateway's loop every 5 ms through :meth:`GatewayRecorder.flush_if_due`), so
-a SIGKILL loses at most the last second.
+Chunks are closed only by the loop's chunk check (:meth:`GatewayRecorder.flush_if_due`,
+slack work after each reply, or at the sample tick while no replies flow), when the
+chunk holds :data:`CHUNK_BYTES` or its oldest message is 0.5 s old, and never inside a
+write: closing one takes 0.5-7 ms on this project's VM, and before, a sample's write in
+the check at the quiet window's cut-off often closed one (883 of the 5,962 chunks of a
+ten-minute 19200-baud run closed in the 3 ms before a request was read), where a request
+can come while the loop is still in it. A SIGKILL loses at most the last second.
 """
 
 from __future__ import annotations
@@ -110,14 +114,15 @@ class GatewayRecorder:
     """All the gateway's channels in one MCAP file at ``path``."""
 
     def __init__(self, path: str, config: dict[str, Any]) -> None:
-        # No flusher thread (the loop calls flush_if_due) and small chunks, so that no
-        # other thread takes the GIL from the loop and closing a chunk takes well under a
-        # millisecond (0.5 s of a 4 ms session with 1 kHz samples is ~0.4 MB of JSON).
+        # No flusher thread (the loop calls flush_if_due, which alone closes chunks) and
+        # small chunks, so that no other thread takes the GIL from the loop and a close
+        # is short (0.5 s of a 4 ms session with 1 kHz samples is ~0.4 MB of JSON).
         self.recorder = Recorder(
             path,
             profile="valter",
             chunk_size=CHUNK_BYTES,
             background_flush=False,
+            owner_closes_chunks=True,
             message_index=False,  # its summary would grow ~1 KB/s in memory (issue 11)
         )
         for topic, schema in TOPICS.items():
@@ -191,7 +196,8 @@ class GatewayRecorder:
         self.recorder.write("/sensor", head, log_time_ns=message.received_wall_ns)
 
     def flush_if_due(self) -> bool:
-        """Close the chunk if it holds messages older than the flush interval (0.5 s)."""
+        """Close the chunk if it holds :data:`CHUNK_BYTES` or messages older than the flush
+        interval (0.5 s); the only place the gateway's chunks are closed."""
         return self.recorder.flush_if_due()
 
     def close(self) -> None:

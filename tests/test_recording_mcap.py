@@ -116,3 +116,32 @@ def test_sigkill_loses_at_most_the_last_second(tmp_path: Path) -> None:
     with open(path, "rb") as f:
         plain = [json.loads(m.data)["i"] for _, c, m in make_reader(f).iter_messages()]
     assert plain == [m.data["i"] for m in ticks]
+
+
+def test_with_owner_closes_chunks_only_flush_if_due_closes_a_chunk(tmp_path: Path) -> None:
+    """src/valter/recording/writer.py: with ``owner_closes_chunks`` no write closes a
+    chunk, however large or old; :meth:`Recorder.flush_if_due` closes it when it holds
+    ``chunk_size`` bytes or its oldest message is ``flush_interval_s`` old, and what it
+    closed reads back with mcap's plain reader while the recorder is still open."""
+    path = tmp_path / "owner.mcap"
+    rec = Recorder(
+        path, chunk_size=2048, flush_interval_s=0.05, background_flush=False,
+        owner_closes_chunks=True,
+    )  # fmt: skip
+    rec.register("/a", {"type": "object"})
+    start = path.stat().st_size
+    for i in range(100):  # ~2.5 KB of messages each 25 bytes, past chunk_size
+        rec.write("/a", {"i": i, "pad": "x" * 10})
+    time.sleep(0.06)  # and older than flush_interval_s
+    rec.write("/a", {"i": 100, "pad": "x" * 10})
+    assert path.stat().st_size == start  # no write closed the chunk
+    assert rec.flush_if_due()
+    with path.open("rb") as f:
+        got = [json.loads(m.data)["i"] for _, _, m in make_reader(f).iter_messages()]
+    assert got == list(range(101))
+    rec.write("/a", {"i": 101})
+    assert not rec.flush_if_due()  # 12 bytes, not yet 0.05 s old
+    time.sleep(0.06)
+    assert rec.flush_if_due()
+    rec.close()
+    assert [m.data["i"] for m in read_recording(path).messages] == list(range(102))

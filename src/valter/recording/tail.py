@@ -46,8 +46,10 @@ class FooterTailFile:
         return False
 
     def flush(self) -> None:
-        """Write the buffered data followed by the provisional tail, in one write."""
-        if self.closed:
+        """Write the buffered data followed by the provisional tail, in one write; nothing
+        when nothing is buffered (the tail on disk is still the right one: mcap's Writer
+        flushes three times per chunk it closes, twice with nothing new)."""
+        if self.closed or not self._buffer:
             return
         out = bytes(self._buffer) + PROVISIONAL_TAIL
         done = 0

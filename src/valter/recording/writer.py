@@ -7,7 +7,11 @@ past ``chunk_size``; :class:`Recorder` also closes the chunk with ``Writer.flush
 oldest message in it is ``flush_interval_s`` old, checked on every write and every
 ``flush_interval_s / 4`` by a background thread or, with ``background_flush=False``,
 by the owner calling :meth:`Recorder.flush_if_due` (a real-time loop that must not share
-the GIL with another busy thread). So after a SIGKILL every message older than
+the GIL with another busy thread). With ``owner_closes_chunks`` no write closes a chunk:
+only :meth:`Recorder.flush_if_due` does, when the oldest message is ``flush_interval_s``
+old or the chunk holds ``chunk_size`` bytes, so a real-time loop decides when it can
+afford the close (the Writer's own limit, :data:`OWNER_CHUNK_LIMIT` times ``chunk_size``,
+still bounds the memory if it does not call). So after a SIGKILL every message older than
 ``flush_interval_s`` (0.5 s) plus one check period is in the file: with host stalls of
 up to 0.2 s, all but the last second reads back, with :mod:`.reader` or with the mcap
 library's plain ``make_reader(f).iter_messages()`` (the file ends in a provisional footer
@@ -15,7 +19,8 @@ after every flush: :mod:`.tail`).
 
 Cost (docs/benchmarks.md, "MCAP recording"): a write() is some tens of microseconds,
 mostly JSON encoding; closing a chunk of 0.5 s of 1 kHz samples takes about 0.7 ms and
-holds the lock meanwhile, so a real-time loop should record after it has sent its reply.
+holds the lock meanwhile, so a real-time loop should record after it has sent its reply,
+and close chunks itself (``owner_closes_chunks``): a write that closes one takes as long.
 Memory does not grow with the recording: the open chunk is bounded by ``chunk_size`` and
 the chunk index, one record per chunk until :meth:`Recorder.close` writes the summary,
 waits in a temporary file (:mod:`.chunk_index`).
@@ -35,6 +40,10 @@ from valter.recording.chunk_index import spill_chunk_index
 from valter.recording.tail import FooterTailFile
 from valter.schema import Record
 
+#: with ``owner_closes_chunks``, the Writer closes a chunk by itself only at this many
+#: times ``chunk_size`` (an owner that stopped calling :meth:`Recorder.flush_if_due`)
+OWNER_CHUNK_LIMIT = 8
+
 
 class Recorder:
     """Write JSON messages to an MCAP file, chunk-flushed at least every ``flush_interval_s``.
@@ -53,6 +62,7 @@ class Recorder:
         profile: str = "",
         background_flush: bool = True,
         message_index: bool = True,
+        owner_closes_chunks: bool = False,
     ) -> None:
         if not 0 < flush_interval_s <= 1.0:
             raise ValueError(f"flush_interval_s {flush_interval_s!r}; allowed: 0 < s <= 1")
@@ -71,8 +81,12 @@ class Recorder:
         # Without message indexes a reader still finds each chunk (and its time range) from
         # the chunk index; a long-running writer then keeps ~150 bytes a chunk, not ~500.
         indexes = IndexType.ALL if message_index else IndexType.ALL & ~IndexType.MESSAGE
+        self._chunk_size, self._owner_closes = chunk_size, owner_closes_chunks
         self._writer = Writer(
-            self._file, chunk_size=chunk_size, compression=kinds[compression], index_types=indexes
+            self._file,
+            chunk_size=chunk_size * OWNER_CHUNK_LIMIT if owner_closes_chunks else chunk_size,
+            compression=kinds[compression],
+            index_types=indexes,
         )
         # its chunk index (one record per chunk) waits on disk for the summary, not in
         # memory: a recording of any length costs the same memory (.chunk_index)
@@ -81,6 +95,7 @@ class Recorder:
         self._lock = threading.Lock()
         self._channels: dict[str, int] = {}
         self._oldest_unflushed: float | None = None
+        self._unflushed_bytes = 0
         self._closed = False
         self._counts: dict[str, int] = {}
         self._stop = threading.Event()
@@ -191,10 +206,11 @@ class Recorder:
                 publish_time=log_time if publish_time_ns is None else publish_time_ns,
                 sequence=sequence & 0xFFFFFFFF,
             )
+            self._unflushed_bytes += len(data)
             now = time.monotonic()
             if self._oldest_unflushed is None:
                 self._oldest_unflushed = now
-            elif now - self._oldest_unflushed >= self.flush_interval_s:
+            elif not self._owner_closes and now - self._oldest_unflushed >= self.flush_interval_s:
                 self._flush_locked()
 
     def add_metadata(self, name: str, data: dict[str, str]) -> None:
@@ -220,15 +236,18 @@ class Recorder:
     def _flush_locked(self) -> None:
         self._writer.flush()
         self._oldest_unflushed = None
+        self._unflushed_bytes = 0
 
     def flush_if_due(self) -> bool:
-        """Close the open chunk if its oldest message is ``flush_interval_s`` old; True if
-        it did. Call every ``flush_interval_s / 4`` without the background thread."""
+        """Close the open chunk if its oldest message is ``flush_interval_s`` old (or, with
+        ``owner_closes_chunks``, it holds ``chunk_size`` bytes); True if it did. Call every
+        ``flush_interval_s / 4`` without the background thread."""
         with self._lock:
             oldest = self._oldest_unflushed
             if self._closed or oldest is None:
                 return False
-            if time.monotonic() - oldest < self.flush_interval_s:
+            full = self._owner_closes and self._unflushed_bytes >= self._chunk_size
+            if not full and time.monotonic() - oldest < self.flush_interval_s:
                 return False
             self._flush_locked()
             return True
