@@ -13,12 +13,17 @@ item in :attr:`Slack.errors`, and the next item runs; a failing item is dropped 
 queue and runs again the next time it is asked for. No input can stop the bookkeeping.
 
 :class:`SliceTimes` keeps how long the items took (wall and loop-thread CPU time): the
-longest is how long a request could have waited before it was read.
+longest is how long a request could have waited before it was read. The
+:data:`LONG_SLICES_KEPT` longest items over :data:`LONG_SLICE_NS` are kept with their start
+(monotonic), so a run's long items can be laid beside its cycles and stalls: an item whose
+CPU time is near its wall time worked; one with little CPU time waited (preempted, a lock,
+the disk).
 """
 
 from __future__ import annotations
 
 import gc
+import heapq
 import logging
 import time
 from collections import deque
@@ -32,6 +37,9 @@ log = logging.getLogger("gateway.slack")
 SLICE_BUDGET_NS = 500_000
 #: at most one log line per failing item in this interval (s)
 ERROR_LOG_INTERVAL_S = 10.0
+#: an item longer than this (ns) may be kept in :attr:`SliceTimes.long` (the longest)
+LONG_SLICE_NS = 2_000_000
+LONG_SLICES_KEPT = 64
 
 Work = Callable[[], bool | None]
 
@@ -46,9 +54,19 @@ class SliceTimes:
     over_1ms: int = 0
     longest_cpu_ns: int = 0
     longest_by_work: dict[str, int] = field(default_factory=dict)
+    #: (wall ns, start monotonic ns, name, CPU ns) of the longest items over
+    #: LONG_SLICE_NS, a heap (the shortest of them first)
+    long: list[tuple[int, int, str, int]] = field(default_factory=list)
 
-    def record(self, work: str, duration_ns: int, cpu_ns: int) -> None:
-        """One item: its name, wall and loop-thread CPU time (ns)."""
+    def record(self, work: str, duration_ns: int, cpu_ns: int, start_ns: int = 0) -> None:
+        """One item: its name, wall and loop-thread CPU time (ns), its start (monotonic
+        ns)."""
+        if duration_ns > LONG_SLICE_NS:
+            entry = (duration_ns, start_ns, work, cpu_ns)
+            if len(self.long) < LONG_SLICES_KEPT:
+                heapq.heappush(self.long, entry)
+            elif entry > self.long[0]:
+                heapq.heapreplace(self.long, entry)
         self.count += 1
         self.longest_ns = max(self.longest_ns, duration_ns)
         self.longest_cpu_ns = max(self.longest_cpu_ns, cpu_ns)
@@ -65,6 +83,15 @@ class SliceTimes:
             "loop_slice_max_ms_by_work": {
                 k: round(v / 1e6, 4) for k, v in sorted(self.longest_by_work.items())
             },
+            "loop_long_slices": [
+                {
+                    "work": w,
+                    "start_mono_ns": t,
+                    "ms": round(d / 1e6, 3),
+                    "cpu_ms": round(c / 1e6, 3),
+                }
+                for d, t, w, c in sorted(self.long, key=lambda e: e[1])
+            ],
         }
 
 
@@ -111,7 +138,7 @@ class Slack:
                 self._queue.append(work)  # more of it after the others
         except Exception as exc:  # isolation: one item's failure must not stop the others
             self._failed(name, exc)
-        self.times.record(name, time.monotonic_ns() - t0, time.thread_time_ns() - c0)
+        self.times.record(name, time.monotonic_ns() - t0, time.thread_time_ns() - c0, t0)
         if self._queue and not self._scheduled:
             self._scheduled = True
             self._call_soon(self.run_one)

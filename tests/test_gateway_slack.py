@@ -4,6 +4,7 @@ queued once, budgeted items go to the back, and a failing item never stops the o
 from __future__ import annotations
 
 import logging
+import time
 from collections import deque
 
 from gateway.slack import Slack
@@ -94,3 +95,43 @@ def test_run_all_empties_the_queue():
     slack.add(work)
     slack.run_all()
     assert left == [0] and slack.pending == 0
+
+
+def test_items_over_2_ms_are_kept_with_their_start_wall_and_cpu_time():
+    """gateway/slack.py: the 64 longest items over 2 ms, with their start (monotonic
+    ns), wall and loop-thread CPU time, in the summary's ``loop_long_slices`` in the
+    order they ran."""
+    loop = Turns()
+    slack = Slack(loop)
+
+    def busy() -> None:  # CPU: its CPU time is near its wall time
+        end = time.thread_time_ns() + 5_000_000
+        while time.thread_time_ns() < end:
+            pass
+
+    def asleep() -> None:  # waits: little CPU time
+        time.sleep(0.003)
+
+    def short() -> None:
+        pass
+
+    before = time.monotonic_ns()
+    slack.add(busy, asleep, short)
+    loop.run()
+    long = slack.summary()["loop_long_slices"]
+    assert [s["work"] for s in long] == ["busy", "asleep"]
+    assert all(before <= s["start_mono_ns"] <= time.monotonic_ns() for s in long)
+    assert long[0]["start_mono_ns"] < long[1]["start_mono_ns"]
+    assert long[0]["cpu_ms"] >= 4.9 and long[1]["ms"] >= 2.9 and long[1]["cpu_ms"] < 1.0
+
+    def longer() -> None:
+        time.sleep(0.008)
+
+    for _ in range(70):
+        slack.add(asleep)
+        loop.run()
+    slack.add(longer)
+    loop.run()
+    long = slack.summary()["loop_long_slices"]
+    assert len(long) == 64 and long[-1]["work"] == "longer" and long[-1]["ms"] >= 7.9
+    assert "busy" in [s["work"] for s in long]  # longer than the 3 ms sleeps after it
