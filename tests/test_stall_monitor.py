@@ -172,3 +172,23 @@ def test_one_monitor_pinned_to_each_cpu_each_sees_a_gil_hold():
     by_cpu = monitors.summary_by_cpu()
     assert monitors.summary().count == sum(s.count for s in by_cpu.values()) >= len(cpus)
     assert monitors.wakes > 20
+
+
+def test_stalls_between_finds_what_a_full_scan_finds_in_a_full_ring() -> None:
+    """src/valter/stall.py: the ring (in the order the stalls ended) is scanned from the
+    newest; every query answers what checking each kept stall would."""
+    rng = random.Random(5)
+    monitor = StallMonitor(capacity=4096)
+    t, kept = 0, []
+    for _ in range(5000):  # more than the ring keeps: the oldest fall out
+        start = t + rng.randrange(1, 3_000_000)
+        t = start + rng.randrange(1_500_000, 20_000_000)
+        kept.append(Stall(start, t))
+    monitor._ring.extend(kept)  # the monitor thread's appends, without waiting for gaps
+    kept = kept[-4096:]
+    for _ in range(500):
+        t0 = rng.randrange(0, t + 1)
+        t1 = t0 + rng.randrange(0, 50_000_000)
+        assert monitor.stalls_between(t0, t1) == [s for s in kept if s.overlaps(t0, t1)]
+    assert monitor.stalls_between(t, t + 1) == []
+    assert monitor.stalls_between(0, t + 1) == kept
