@@ -210,6 +210,40 @@ def test_a_reply_queued_behind_a_reply_a_stall_made_late_is_the_stalls_too():
     assert found[1].miss_cause == "frame_ahead"
 
 
+def test_a_reply_in_a_busy_stretch_a_stalls_miss_began_is_the_stalls_too():
+    """The stall's miss, then a REP the late acknowledgement drew, then the next reply, all
+    back to back on the line: the line was never free since the stall's miss, so the
+    next miss is the stall's too when the wait covers its lateness. After the line was
+    free for a while, a later miss keeps its own cause."""
+    byte = BYTE_9600
+    first0 = T0 + 0.5 * MS
+    last0 = first0 + 20 * byte
+    w0 = Window(1, T0 - 20 * MS, T0, first0, last0, last0 - 4 * MS)  # 4 ms late
+    rep_first = last0 + byte
+    rep_last = rep_first + 7 * byte  # an 8-byte REP right behind reply 0
+    t1 = last0 - 10 * MS
+    first1 = rep_last + byte  # reply 1 behind the REP
+    w1 = Window(2, t1 - 20 * MS, t1, first1, first1 + 20 * byte, first1 + 20 * byte - 5 * MS)
+    first2 = first1 + 20 * byte + 30 * MS  # the line free for 30 ms first
+    w2 = Window(3, first2 - 25 * MS, first2 - 5 * MS, first2, first2 + 20 * byte, first2)
+    frames = [
+        (first0, last0, "AlterData"), (rep_first, rep_last, "REP"),
+        (first1, first1 + 20 * byte, "AlterData"),
+    ]  # fmt: skip
+    hosts = {
+        0: host(-5, 0.1, 0.3),
+        1: HostTimes(t1 - 5 * MS, t1 + 0.1 * MS, t1 + 0.3 * MS),
+        2: HostTimes(first2 - 6 * MS, first2 - 4.9 * MS, first2 - 0.2 * MS),
+    }
+    stall = [(T0 + 1 * MS, T0 + 6 * MS)]  # while reply 0 was written and crossing
+    found = attribute_all([w0, w1, w2], stall, frames, byte, hosts)
+    assert [a.miss_cause for a in found[:2]] == ["host_stall", "host_stall"]
+    assert found[1].behind == "REP"
+    assert found[2].miss_cause not in (None, "host_stall")  # 20 bytes late, its own
+    found = attribute_all([w0, w1, w2], [], frames, byte, hosts)
+    assert found[1].miss_cause == "frame_ahead"
+
+
 def test_a_stall_while_the_gateway_ran_never_excuses_it():
     """The reviewer's case: the loop busy for 1 ms, then reading and replying inside a
     stall of another CPU; the gateway made progress, so the time is its own."""

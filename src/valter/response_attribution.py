@@ -39,10 +39,12 @@ one cause, the first that applies:
    cycle of the run of late requests that ends at this one (:func:`late_run_starts`: a
    request queued behind the controller's earlier late frames is late because they were)
    to the request's last byte.
-   A miss whose reply waited on the line behind the previous cycle's reply, itself a
-   miss put down to a stall, is one too, when the stalls and that wait cover its
-   lateness: at 9600 baud a reply (21.9 ms) is longer than a request (19.8 ms), so the
-   replies to a backlog of requests drained after a stall queue behind one another.
+   A miss whose reply waited on the line in one busy stretch (frames back to back) that
+   holds the reply of an earlier miss put down to a stall is one too, when the stalls
+   and that wait cover its lateness: at 9600 baud a reply (21.9 ms) is longer than a
+   request (19.8 ms), so the replies to a backlog of requests drained after a stall
+   queue behind one another, and the REPs and ACKs that the late acknowledgements draw
+   join the same stretch (the line was never free since the stall's miss).
 2. ``controller_late`` (misses only): the controller sent its request more than
    :data:`REQUEST_SLACK_S` after it planned to, by more than its stalls explain.
 3. otherwise the largest part of the window (for a missing reply: ``no_reply``).
@@ -160,6 +162,25 @@ def back_to_back(last: float, first: float, byte_s: float) -> bool:
     return abs(last + byte_s - first) <= CHAIN_TOLERANCE_S
 
 
+def run_before(
+    frames: Sequence[tuple], lasts: Sequence[float], first: float, byte_s: float
+) -> tuple[int, float] | None:
+    """The frames back to back on the line right before a frame whose first byte is
+    stamped ``first``: the index of the last of them and the first byte time of the
+    first (s); None when that frame did not queue behind another (or ``byte_s`` is 0).
+    ``lasts``: the frames' last-byte times, sorted (``frames`` in the same order)."""
+    if byte_s <= 0:
+        return None
+    i = bisect.bisect_left(lasts, first - CHAIN_TOLERANCE_S) - 1
+    if i < 0 or not back_to_back(lasts[i], first, byte_s):
+        return None
+    last, start = i, frames[i][0]
+    while i > 0 and back_to_back(lasts[i - 1], frames[i][0], byte_s):
+        i -= 1
+        start = frames[i][0]
+    return last, start
+
+
 def frame_ahead(
     frames: Sequence[tuple], lasts: Sequence[float], reply_first: float, byte_s: float,
     free_from: float,
@@ -169,16 +190,11 @@ def frame_ahead(
     the first of them, whichever is later; and the kind of the frame just before it (a
     frame's optional third item, e.g. ``ACK``). ``lasts``: the frames' last-byte times,
     sorted (``frames`` in the same order). (0, "") on an unpaced line (``byte_s`` 0)."""
-    if byte_s <= 0:
+    run = run_before(frames, lasts, reply_first, byte_s)
+    if run is None:
         return 0.0, ""
-    i = bisect.bisect_left(lasts, reply_first - CHAIN_TOLERANCE_S) - 1
-    if i < 0 or not back_to_back(lasts[i], reply_first, byte_s):
-        return 0.0, ""
-    kind = str(frames[i][2]) if len(frames[i]) > 2 else ""
-    start = frames[i][0]
-    while i > 0 and back_to_back(lasts[i - 1], frames[i][0], byte_s):
-        i -= 1
-        start = frames[i][0]
+    last, start = run
+    kind = str(frames[last][2]) if len(frames[last]) > 2 else ""
     return max(0.0, reply_first - max(free_from, start - byte_s)), kind
 
 
@@ -251,8 +267,8 @@ def attribute(
     every frame the controller received, sorted by last byte (``lasts``: their last-byte
     times, computed if not given); ``run_start``: :func:`late_run_starts`'s value for the
     cycle (default: its own boundary); ``own_cpu``: the stalls of the CPUs the host is
-    pinned to; ``behind_stalled_reply``: the previous cycle's reply was a miss put down to
-    a stall."""
+    pinned to; ``behind_stalled_reply``: the reply queued in a busy stretch of the line
+    that holds the reply of a miss put down to a stall."""
     lasts = [f[1] for f in frames] if lasts is None else lasts
     if not isinstance(stalls, Spans):
         stalls = Spans(stalls)
@@ -314,22 +330,24 @@ def attribute_all(
     windows = list(windows)
     starts = late_run_starts([w.boundary for w in windows], [w.request_late_s for w in windows])
     out: list[Attribution] = []
+    stalled_reply: float | None = None  # first byte of the latest reply of a stall's miss
     for i, w in enumerate(windows):
         times = None if host is None else host.get(i)
-        before = windows[i - 1] if i else None
-        behind = (
-            before is not None
-            and out[-1].miss_cause == "host_stall"
-            and before.reply_last is not None
-            and w.reply_first is not None
-            and back_to_back(before.reply_last, w.reply_first, byte_s)
+        run = (
+            None if w.reply_first is None else run_before(frame_spans, lasts, w.reply_first, byte_s)
         )
-        out.append(
-            attribute(
-                w, stall_spans, frame_spans, byte_s, times, limit_s, lasts=lasts,
-                run_start=starts[i], own_cpu=own_cpu, behind_stalled_reply=behind,
-            )
+        behind = (
+            stalled_reply is not None
+            and run is not None
+            and run[1] <= stalled_reply + CHAIN_TOLERANCE_S
+        )
+        found = attribute(
+            w, stall_spans, frame_spans, byte_s, times, limit_s, lasts=lasts,
+            run_start=starts[i], own_cpu=own_cpu, behind_stalled_reply=behind,
         )  # fmt: skip
+        if found.miss_cause == "host_stall" and w.reply_first is not None:
+            stalled_reply = w.reply_first
+        out.append(found)
     return out
 
 
