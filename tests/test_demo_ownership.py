@@ -74,13 +74,22 @@ def running_demo(out: Path) -> Iterator[tuple[subprocess.Popen[str], dict]]:
 
 
 def assert_no_survivor(out: Path, within_s: float = 15.0) -> None:
+    """No process mentioning ``out`` after ``within_s``; a survivor is first asked for its
+    threads' stacks (SIGUSR1, valter.entry), which the failure shows with the logs."""
     deadline = time.monotonic() + within_s
     while processes_mentioning(str(out)) and time.monotonic() < deadline:
         time.sleep(0.1)
     survivors = processes_mentioning(str(out))
+    for pid in survivors:
+        with contextlib.suppress(ProcessLookupError):
+            os.kill(pid, signal.SIGUSR1)
+    if survivors:
+        time.sleep(1.0)
+    logs = {p.name: p.read_text(errors="replace")[-4000:] for p in out.rglob("*.log")}
     for pid in survivors:  # do not leave them to the next test
-        os.kill(pid, signal.SIGKILL)
-    assert not survivors, survivors
+        with contextlib.suppress(ProcessLookupError):
+            os.kill(pid, signal.SIGKILL)
+    assert not survivors, (survivors, logs)
 
 
 @pytest.mark.parametrize("signum", [signal.SIGTERM, signal.SIGINT, signal.SIGHUP])

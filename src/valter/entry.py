@@ -9,7 +9,10 @@ Every command of the project (``valter``, ``valter-gateway``, ``valter-emulator`
   :data:`sys.stdout` refuses writes;
 - turns a failed write to stdout (a closed pipe, ``/dev/full``, a closed descriptor) into
   one line on stderr naming the cause and exit code 1, with no traceback and no
-  "Exception ignored" message at interpreter exit.
+  "Exception ignored" message at interpreter exit;
+- writes every thread's Python stack to stderr on SIGUSR1 (:func:`stacks_on_sigusr1`), so
+  a process that does not stop can be asked where it is (``kill -USR1 PID``; under
+  ``valter demo`` stderr is the child's log). The sensor plugins do the same.
 
 Long-running processes that must shut down cleanly when their output goes away catch
 :class:`OutputError` where they write (it is an :class:`OSError`). A command whose work is
@@ -20,6 +23,7 @@ away then (``| head -c0``) does not turn the work done into a failure.
 from __future__ import annotations
 
 import errno
+import faulthandler
 import functools
 import os
 import signal
@@ -104,6 +108,12 @@ def park_stdout() -> None:
     os.close(null)
 
 
+def stacks_on_sigusr1() -> None:
+    """On SIGUSR1, write the Python stack of every thread to stderr (the process goes
+    on)."""
+    faulthandler.register(signal.SIGUSR1, all_threads=True)
+
+
 def entry_point(prog: str) -> Callable[[Callable[..., int]], Callable[..., int]]:
     """Decorate a ``main(argv=None) -> int`` as described in the module docstring."""
 
@@ -111,6 +121,7 @@ def entry_point(prog: str) -> Callable[[Callable[..., int]], Callable[..., int]]
         @functools.wraps(main)
         def run(argv: list[str] | None = None) -> int:
             guard_standard_streams()
+            stacks_on_sigusr1()
             try:
                 try:
                     return main(argv)

@@ -29,6 +29,7 @@ from valter.argv import OneLineParser
 from valter.bus.codec import Payload
 from valter.bus.config import add_zenoh_arguments
 from valter.bus.payloads import Truth
+from valter.entry import stacks_on_sigusr1
 from valter.sensors.runner import PluginRunner, Reading
 
 TRIGGERS = ("truth", "rate", "both")
@@ -153,6 +154,7 @@ class SensorPlugin(ABC):
         # Installed before the session opens, so an early SIGTERM still ends with exit 0.
         for signum in (signal.SIGINT, signal.SIGTERM):
             signal.signal(signum, on_signal)
+        stacks_on_sigusr1()
         try:
             session = open_session(config)
         except RuntimeError as exc:
