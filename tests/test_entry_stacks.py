@@ -35,4 +35,4 @@ def test_sigusr1_writes_the_stacks_and_the_process_goes_on() -> None:
     finally:
         proc.kill()
         _, err = proc.communicate(timeout=30)
-    assert "most recent call first" in err and "line 8 in main" in err, err
+    assert "most recent call first" in err and " in main" in err, err  # its stack

@@ -109,9 +109,10 @@ def park_stdout() -> None:
 
 
 def stacks_on_sigusr1() -> None:
-    """On SIGUSR1, write the Python stack of every thread to stderr (the process goes
-    on)."""
-    faulthandler.register(signal.SIGUSR1, all_threads=True)
+    """On SIGUSR1, write the Python stack of every thread to stderr, descriptor 2 (the
+    process goes on). The descriptor, not ``sys.stderr``: a caller that replaced that with
+    a stream without one (a test capturing it) still gets a working handler."""
+    faulthandler.register(signal.SIGUSR1, file=2, all_threads=True)
 
 
 def entry_point(prog: str) -> Callable[[Callable[..., int]], Callable[..., int]]:
