@@ -174,11 +174,10 @@ def run_before(
     i = bisect.bisect_left(lasts, first - CHAIN_TOLERANCE_S) - 1
     if i < 0 or not back_to_back(lasts[i], first, byte_s):
         return None
-    last, start = i, frames[i][0]
+    last = i
     while i > 0 and back_to_back(lasts[i - 1], frames[i][0], byte_s):
         i -= 1
-        start = frames[i][0]
-    return last, start
+    return last, frames[i][0]
 
 
 def frame_ahead(
@@ -330,17 +329,13 @@ def attribute_all(
     windows = list(windows)
     starts = late_run_starts([w.boundary for w in windows], [w.request_late_s for w in windows])
     out: list[Attribution] = []
-    stalled_reply: float | None = None  # first byte of the latest reply of a stall's miss
+    stalled_reply = float("-inf")  # first byte of the latest reply of a stall's miss
     for i, w in enumerate(windows):
         times = None if host is None else host.get(i)
         run = (
             None if w.reply_first is None else run_before(frame_spans, lasts, w.reply_first, byte_s)
         )
-        behind = (
-            stalled_reply is not None
-            and run is not None
-            and run[1] <= stalled_reply + CHAIN_TOLERANCE_S
-        )
+        behind = run is not None and run[1] <= stalled_reply + CHAIN_TOLERANCE_S
         found = attribute(
             w, stall_spans, frame_spans, byte_s, times, limit_s, lasts=lasts,
             run_start=starts[i], own_cpu=own_cpu, behind_stalled_reply=behind,
