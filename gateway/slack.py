@@ -58,7 +58,7 @@ class SliceTimes:
     #: LONG_SLICE_NS, a heap (the shortest of them first)
     long: list[tuple[int, int, str, int]] = field(default_factory=list)
 
-    def record(self, work: str, duration_ns: int, cpu_ns: int, start_ns: int = 0) -> None:
+    def record(self, work: str, duration_ns: int, cpu_ns: int, start_ns: int) -> None:
         """One item: its name, wall and loop-thread CPU time (ns), its start (monotonic
         ns)."""
         if duration_ns > LONG_SLICE_NS:

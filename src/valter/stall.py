@@ -229,7 +229,7 @@ class StallMonitor:
             for stall in reversed(self._ring):
                 if stall.end_ns <= t0_ns:
                     break
-                if stall.start_ns < t1_ns:
+                if stall.overlaps(t0_ns, t1_ns):
                     found.append(stall)
         found.reverse()
         return found
