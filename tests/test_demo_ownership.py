@@ -13,6 +13,7 @@ import signal
 import subprocess
 import sys
 import time
+import warnings
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -86,10 +87,15 @@ def assert_no_survivor(out: Path, within_s: float = 15.0) -> None:
     if survivors:
         time.sleep(1.0)
     logs = {p.name: p.read_text(errors="replace")[-4000:] for p in out.rglob("*.log")}
+    for name, text in logs.items():  # a child's forced exit (valter.sensors.plugin): shown
+        if "after the stop signal" in text:
+            warnings.warn(f"{name} did not stop cleanly:\n{text}", stacklevel=2)
     for pid in survivors:  # do not leave them to the next test
         with contextlib.suppress(ProcessLookupError):
             os.kill(pid, signal.SIGKILL)
-    assert not survivors, (survivors, logs)
+    if survivors:  # pytest.fail, not assert: an assertion's message is cut short
+        shown = "\n".join(f"--- {name}\n{text}" for name, text in logs.items())
+        pytest.fail(f"survivors {survivors}\n{shown}", pytrace=False)
 
 
 @pytest.mark.parametrize("signum", [signal.SIGTERM, signal.SIGINT, signal.SIGHUP])

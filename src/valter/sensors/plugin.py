@@ -11,17 +11,20 @@ heartbeat, clean shutdown on SIGINT/SIGTERM) comes from the base class and
 entry-point group so that ``valter sensor list`` shows it.
 
 Exit codes of a plugin process: 0 stopped by SIGINT/SIGTERM, 1 runtime failure (e.g. the
-Zenoh session cannot be opened), 2 bad usage.
+Zenoh session cannot be opened, or the plugin still running 3 s after the stop signal:
+it then writes its threads' stacks to stderr and exits at once), 2 bad usage.
 """
 
 from __future__ import annotations
 
 import argparse
+import faulthandler
+import os
 import signal
 import sys
 import threading
 from abc import ABC, abstractmethod
-from typing import ClassVar
+from typing import TYPE_CHECKING, ClassVar
 
 import numpy as np
 
@@ -32,7 +35,14 @@ from valter.bus.payloads import Truth
 from valter.entry import stacks_on_sigusr1
 from valter.sensors.runner import PluginRunner, Reading
 
+if TYPE_CHECKING:
+    import zenoh
+
+    from valter.security.verify import SampleSigner
+
 TRIGGERS = ("truth", "rate", "both")
+#: seconds from SIGINT/SIGTERM to a forced exit (under the 5 s valter.children allows)
+SHUTDOWN_DEADLINE_S = 3.0
 
 
 class SensorPlugin(ABC):
@@ -70,7 +80,8 @@ class SensorPlugin(ABC):
         parser = OneLineParser(
             prog=prog or f"valter-sensor-{cls.kind}",
             description=cls.description,
-            epilog="Exit codes: 0 stopped by SIGINT/SIGTERM, 1 runtime failure, 2 bad usage.",
+            epilog="Exit codes: 0 stopped by SIGINT/SIGTERM, 1 runtime failure (also: not "
+            f"stopped within {SHUTDOWN_DEADLINE_S:g} s of the signal), 2 bad usage.",
         )
         parser.add_argument(
             "--robot", default="puma", help="robot name in the keys (default: puma)"
@@ -120,7 +131,6 @@ class SensorPlugin(ABC):
         from valter.argv import join_negative_vectors
         from valter.bus.config import session_config
         from valter.bus.keys import sensor_key
-        from valter.bus.session import open_session
         from valter.security.exposure import exposure_problem_of_config
         from valter.security.verify import SampleSigner
 
@@ -143,32 +153,70 @@ class SensorPlugin(ABC):
             plugin = cls(args)
         except ValueError as exc:
             parser.error(str(exc))
-        runners: list[PluginRunner] = []
-        stop_requested = threading.Event()
+        return _run_until_stopped(parser.prog, config, args, plugin, signer)
 
-        def on_signal(_signum: int, _frame: object) -> None:
-            stop_requested.set()
-            for runner in runners:
-                runner.stop()
 
-        # Installed before the session opens, so an early SIGTERM still ends with exit 0.
-        for signum in (signal.SIGINT, signal.SIGTERM):
-            signal.signal(signum, on_signal)
-        stacks_on_sigusr1()
+def _run_until_stopped(
+    prog: str,
+    config: zenoh.Config,
+    args: argparse.Namespace,
+    plugin: SensorPlugin,
+    signer: SampleSigner | None,
+) -> int:
+    """Run the plugin in a worker thread that owns the Zenoh session, until SIGINT or
+    SIGTERM; the main thread only waits and keeps the shutdown bounded. A worker still
+    alive :data:`SHUTDOWN_DEADLINE_S` after the signal (a ``measure`` blocked in a
+    driver, a Zenoh call that does not return) has its threads' stacks written to stderr
+    and the process exits 1: a plugin must never outlive the run that stopped it."""
+    from valter.bus.session import open_session
+
+    stop_requested = threading.Event()
+    runners: list[PluginRunner] = []
+    code: list[int] = []
+
+    def on_signal(_signum: int, _frame: object) -> None:
+        stop_requested.set()
+        for runner in runners:
+            runner.stop()
+
+    def work() -> None:
         try:
             session = open_session(config)
         except RuntimeError as exc:
-            print(f"{parser.prog}: {exc}", file=sys.stderr)
-            return 1
-        runner = PluginRunner(
-            plugin, session, args.robot, args.sensor_id, args.trigger, args.rate, signer
-        )
-        runners.append(runner)
-        if stop_requested.is_set():
-            runner.stop()
+            print(f"{prog}: {exc}", file=sys.stderr)
+            code.append(1)
+            return
         try:
-            runner.run()
+            runner = PluginRunner(
+                plugin, session, args.robot, args.sensor_id, args.trigger, args.rate, signer
+            )
+            runners.append(runner)
+            if stop_requested.is_set():  # after the append: on_signal or this sees it
+                runner.stop()
+            try:
+                runner.run()
+            finally:
+                runner.close()
         finally:
-            runner.close()
             session.close()
-        return 0
+        code.append(0)
+
+    # Installed before the session opens, so an early SIGTERM still ends with exit 0.
+    for signum in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(signum, on_signal)
+    stacks_on_sigusr1()
+    worker = threading.Thread(target=work, name=f"{prog}-worker", daemon=True)
+    worker.start()
+    while worker.is_alive() and not stop_requested.is_set():
+        worker.join(0.5)  # a timed join: the signal handlers run meanwhile
+    worker.join(SHUTDOWN_DEADLINE_S)
+    if worker.is_alive():
+        print(
+            f"{prog}: still running {SHUTDOWN_DEADLINE_S:g} s after the stop signal; "
+            "exiting without a clean shutdown (the threads' stacks follow)",
+            file=sys.stderr,
+            flush=True,
+        )
+        faulthandler.dump_traceback(file=2, all_threads=True)
+        os._exit(1)
+    return code[0] if code else 1  # none: the worker raised (its traceback is on stderr)
