@@ -236,7 +236,13 @@ def test_two_arms_scan_at_once_through_the_router_and_neither_takes_the_others_s
     assert [r["zid"] for r in routers] == [router_counts[0]["zid"]]
     assert routers[0]["refused"]["acl_denied"] >= router_counts[0]["refused"]["acl_denied"]
     for arm, summary in summaries.items():
-        assert summary["cycles"] > 100 and summary["misses"] == 0, (arm, summary)
+        if summary["misses"]:  # lockstep: a reply the emulator waited 2 s for; the logs say why
+            logs = "\n".join(
+                f"--- {p.name}\n{p.read_text(errors='replace')[-3000:]}"
+                for p in sorted(tmp_path.glob(f"{arm}-*.err"))
+            )
+            pytest.fail(f"{arm}: {summary['misses']} missed\n{json.dumps(summary)}\n{logs}")
+        assert summary["cycles"] > 100, (arm, summary)
         # each gateway corrected its own 3 mm offset from its own probe
         assert summary["samples_accepted"] >= summary["cycles"] - 5, (arm, summary)
         assert summary["standoff_rms_mm_settled"] < 0.5, (arm, summary)
