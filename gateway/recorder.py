@@ -155,7 +155,7 @@ class GatewayRecorder:
         sample = record.sample
         for topic, data in self._cell.cycle(
             now, record.joints, None if sample is None else sample.standoff_mm,
-            state.latency_ms, state.margin_ms,
+            state.latency_ms, state.margin_ms, record.start.cycle_us,
         ):  # fmt: skip
             self.recorder.write_encoded(topic, data, log_time_ns=now)
 

@@ -6,14 +6,18 @@ From the controller and the sensor only, never the emulator's truth: the flange 
 joints the reply was computed at (closed-form PUMA 560 kinematics), the tool in the
 flange from the first LOCATION_REPORT (:func:`valter.foxglove.convert.tool_in_flange`),
 the probe frame's +z along the configured ``beam_tool``, the beam as long as the
-standoff of the sample the cycle used (a stub while holding). Channels, one message each
-per cycle: ``/tf`` (foxglove.FrameTransforms), ``/scene`` (foxglove.SceneUpdate: the arm,
-the beam), ``/plot/standoff`` and ``/plot/latency`` (JSON, :mod:`.channels`).
+standoff of the sample the cycle used (a stub while holding). Channels: ``/plot/standoff``
+and ``/plot/latency`` (JSON, :mod:`.channels`) one message per cycle; ``/tf``
+(foxglove.FrameTransforms) and ``/scene`` (foxglove.SceneUpdate: the arm, the beam) one per
+cycle up to :data:`SCENE_RATE_HZ`, every n-th cycle above it (the first of each n): a 3D
+panel gains nothing from 250 updates a second, and at 4 ms cycles their encoding was a
+third of the gateway's bookkeeping. The gateway's own channels keep every cycle.
 """
 
 from __future__ import annotations
 
 import json
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -36,6 +40,15 @@ from valter.foxglove.convert import tool_in_flange
 from valter.kinematics.dh import link_frames
 from valter.paths import BEAM_TOOL
 from valter.ros2.messages import probe_in_tool
+
+#: the most ``/tf`` and ``/scene`` messages a second (cycles up to 50 Hz: all of them)
+SCENE_RATE_HZ = 50.0
+
+
+def scene_stride(period_us: int) -> int:
+    """Every how many cycles of ``period_us`` (µs) ``/tf`` and ``/scene`` get a message:
+    1 at 28 ms cycles, 5 at 4 ms."""
+    return max(1, math.ceil(1e6 / SCENE_RATE_HZ / period_us - 1e-9))
 
 
 @dataclass(frozen=True)
@@ -78,6 +91,7 @@ class RecordedCell:
         self._desired_mm = config.get("standoff_mm")
         self._tool: np.ndarray | None = None
         self._histogram = LatencyHistogram()
+        self._cycles = 0
 
     def take_location(self, fields: dict[str, Any]) -> None:
         """A LOCATION_REPORT's fields (mm, degrees): the first gives the tool in the flange."""
@@ -91,22 +105,34 @@ class RecordedCell:
         standoff_mm: float | None,
         latency_ms: float,
         margin_ms: float,
+        period_us: int,
     ) -> list[tuple[str, bytes]]:
         """(topic, encoded message) of one cycle at wall time ``t_ns``: the joints (deg)
-        the reply was computed at, the standoff of the sample used (None while holding)."""
+        the reply was computed at, the standoff of the sample used (None while holding),
+        the cycle's period (µs, ALTER_START): ``/tf`` and ``/scene`` only on every
+        :func:`scene_stride`-th cycle."""
+        echo = standoff_mm is not None
+        error = error_of(standoff_mm, self._desired_mm)
+        plots = [
+            (STANDOFF, standoff_message(standoff_mm, error, echo).encode()),
+            (LATENCY, self._histogram.message(latency_ms, margin_ms).encode()),
+        ]
+        self._cycles += 1
+        if (self._cycles - 1) % scene_stride(period_us):
+            return plots
         frames = link_frames(np.radians(np.asarray(joints_deg, dtype=float)))
         flange = frames[-1]  # the DH frames 0..6: the last is the flange
         points = np.array([f[:3, 3] for f in frames])
         tool = self._tool if self._tool is not None else np.eye(4)
-        echo = standoff_mm is not None
-        error = None if standoff_mm is None or self._desired_mm is None else (
-            standoff_mm - float(self._desired_mm)
-        )  # fmt: skip
         arm = scene.arm_entity(t_ns, list(joints_deg), points)
-        update = scene.scene_update([arm, scene.beam_entity(t_ns, standoff_mm, echo)])
+        beam = scene.beam_entity(t_ns, standoff_mm, echo)
         return [
             (TF, scene.frame_transforms(t_ns, flange, tool, self._probe).encode()),
-            (SCENE, update.encode()),
-            (STANDOFF, standoff_message(standoff_mm, error, echo).encode()),
-            (LATENCY, self._histogram.message(latency_ms, margin_ms).encode()),
+            (SCENE, scene.scene_update([arm, beam]).encode()),
+            *plots,
         ]
+
+
+def error_of(standoff_mm: float | None, desired_mm: float | None) -> float | None:
+    """Measured minus desired standoff (mm), when both are known."""
+    return None if standoff_mm is None or desired_mm is None else standoff_mm - float(desired_mm)
