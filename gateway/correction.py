@@ -184,6 +184,7 @@ class Corrector:
         self._total_cap = self.limits.total
         self.prepared: Prepared | None = None
         self._roll_qdot: np.ndarray | None = None
+        self._roll_calls = 0
         self._phi = math.nan
         #: the offset sent so far, wire counts in the mode's axes
         self.total = [0] * 6
@@ -199,7 +200,12 @@ class Corrector:
     def prepare_roll(self, joints_deg) -> None:
         """Compute the null-space roll velocity (eq. 6's secondary term) at ``joints_deg``
         (degrees), for the next cycle; call after the reply is written, once per reply.
-        No-op without redundancy."""
+        Computed on the first of every ``roll_every`` calls and held for the others
+        (:data:`gateway.linearize.ROLL_RATE_HZ`: every call at 28 ms cycles). No-op
+        without redundancy."""
+        self._roll_calls += 1
+        if (self._roll_calls - 1) % self.lin.roll_every:
+            return
         rolled = self.lin.roll_velocity(joints_deg)
         if rolled is not None:
             self._roll_qdot, self._phi = rolled

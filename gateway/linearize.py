@@ -27,6 +27,17 @@ from valter.protocol.messages import DEG
 
 #: WORLD twist (m, rad) -> ALTER units (mm, deg)
 UNITS = np.array([1000.0] * 3 + [math.degrees(1.0)] * 3)
+#: the most roll velocities computed a second: every cycle at 28 ms, every 5th at 4 ms,
+#: the velocity held in between (the secondary task of a multi-rate loop: a slow null-space
+#: motion whose joint velocity changes little in 20 ms, while the primary task, the
+#: standoff, is linearised every cycle). At 4 ms cycles the roll was a third of the loop's
+#: preparation, and the whole loop more than this VM's CPU gave it.
+ROLL_RATE_HZ = 50.0
+
+
+def roll_stride(period_s: float) -> int:
+    """Every how many cycles of ``period_s`` (s) the roll velocity is computed."""
+    return max(1, math.ceil(1.0 / (ROLL_RATE_HZ * period_s) - 1e-9))
 
 
 def beam_axes(beam_tool: tuple[float, float, float]) -> tuple[np.ndarray, ...]:
@@ -105,6 +116,7 @@ class Linearization:
 
         self.config, self.start = config, start
         self.period_s = start.cycle_us / 1e6
+        self.roll_every = roll_stride(self.period_s)
         self.b, self.u, self.v = beam_axes(config.beam_tool)
         axis = int(np.argmax(np.abs(self.b)))
         self._others = [i for i in (0, 1, 2) if i != axis]
@@ -128,7 +140,8 @@ class Linearization:
     def roll_velocity(self, joints_deg) -> tuple[np.ndarray, float] | None:
         """The null-space roll's joint velocity (rad/s) and the objective Phi at
         ``joints_deg`` (degrees); None without redundancy. The generator's secondary term
-        keeps state (its reversal damping), so call this once per reply."""
+        keeps state (its reversal damping), so call this once per roll update (every
+        :attr:`roll_every` replies)."""
         if self.roll_generator is None:
             return None
         q = np.radians(np.asarray(joints_deg, dtype=float))

@@ -184,3 +184,22 @@ def test_a_prepared_cycle_and_a_late_one_give_the_same_reply(pose):
     assert a.reply == b.reply and a.flags == () and b.flags == ("prepared_late",)
     # prepared for another cycle: linearised again, in the reply path
     assert early.step(q, m, 9).flags == ("prepared_late",)
+
+
+@pytest.mark.parametrize(("cycle_us", "every"), [(28_000, 1), (4_000, 5)])
+def test_the_roll_is_computed_at_most_50_times_a_second_and_held_between(pose, cycle_us, every):
+    """docs/gateway.md: the roll velocity (eq. 6's secondary term) every cycle at 28 ms,
+    on the first of every five at 4 ms; the objective Phi of each step is the one of the
+    last roll computed, so it changes only where a roll was computed."""
+    q, tool = pose
+    cfg = build_config({"roll_limit_deg": 10.0, "total_cap_deg": 10.0})
+    c = Corrector(cfg, AlterStart(AlterMode(3), cycle_us=cycle_us), tool)
+    phis = []
+    joints = np.array(q, dtype=float)
+    for k in range(15):
+        c.prepare_roll(joints)
+        r = c.step(joints, Measurement("k", k, k, 20.0, (0.0, 0.0), 0), k)
+        phis.append(r.phi)
+        joints = joints + 0.2  # a moving arm: each computed roll has its own Phi
+    changed = [k for k in range(1, 15) if phis[k] != phis[k - 1]]
+    assert changed == [k for k in range(1, 15) if k % every == 0]

@@ -45,3 +45,18 @@ def test_lockstep_keeps_no_grid() -> None:
     nr = NextRequest(wall_clock=False)
     nr.replied(5, T_US)
     assert nr.due_ns == 0 and nr.cutoff_ns() == 0
+
+
+def test_the_quiet_window_is_at_most_a_quarter_before_and_an_eighth_after() -> None:
+    """2.5 ms before the due time and 1 ms after at 28 ms cycles; at 4 ms, 1 ms and 0.5 ms
+    (so that the slack still has most of the cycle for the samples)."""
+    for cycle_us, before_ns, after_ns in ((28_000, 2_500_000, 1_000_000),
+                                          (4_000, 1_000_000, 500_000)):  # fmt: skip
+        nr = NextRequest()
+        nr.replied(0, cycle_us)
+        due = cycle_us * 1000
+        assert nr.cutoff_ns() == due - before_ns
+        inside = [due - before_ns, due, due + after_ns]
+        outside = [due - before_ns - 1, due + after_ns + 1]
+        assert all(nr.due_soon(t) for t in inside)
+        assert not any(nr.due_soon(t) for t in outside)
