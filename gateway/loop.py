@@ -52,6 +52,7 @@ from gateway.transport import SerialTransport
 from valter import realtime
 from valter.allocator import PeriodicTrim
 from valter.protocol import CycleRequest
+from valter.response_attribution import overlap
 
 #: how long the loop keeps running after a stop, so the controller's last messages are
 #: acknowledged (DDCMP ack_delay is 20 ms; a LOCATION_REPORT takes 32 ms at 19200 baud)
@@ -318,9 +319,20 @@ class Gateway(Dispatch):
         return self.books.summary(
             **self.path.summary(),
             samples_rejected_unrecorded=self.intake.unrecorded,
-            **self.slack.summary(),
+            **with_stalled_ms(self.stall, self.slack.summary()),
             **self._trim.summary(),
         )
+
+
+def with_stalled_ms(monitor, slack: dict) -> dict:
+    """The slack's summary with, for each of its ``loop_long_slices``, ``stalled_ms``: how
+    much of the item ``monitor`` saw stalled (ms). On this VM a thread's CPU clock runs on
+    while its vCPU is taken away, so an item's CPU time alone does not show that it worked."""
+    for item in slack["loop_long_slices"]:
+        t0, t1 = item["start_mono_ns"], item["start_mono_ns"] + int(item["ms"] * 1e6)
+        spans = [(s.start_ns / 1e6, s.end_ns / 1e6) for s in monitor.stalls_between(t0, t1)]
+        item["stalled_ms"] = round(overlap(spans, t0 / 1e6, t1 / 1e6), 3)
+    return slack
 
 
 def _stall_monitor(config: GatewayConfig):
