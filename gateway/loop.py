@@ -28,6 +28,7 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import gc
+import os
 import signal
 import sys
 import time
@@ -326,8 +327,9 @@ class Gateway(Dispatch):
 
 def with_stalled_ms(monitor, slack: dict) -> dict:
     """The slack's summary with, for each of its ``loop_long_slices``, ``stalled_ms``: how
-    much of the item ``monitor`` saw stalled (ms). On this VM a thread's CPU clock runs on
-    while its vCPU is taken away, so an item's CPU time alone does not show that it worked."""
+    much of the item ``monitor`` saw stalled (ms). A hypervisor that charges a pause to the
+    running thread makes a paused item look like one that worked; its stalled time tells
+    them apart."""
     for item in slack["loop_long_slices"]:
         t0, t1 = item["start_mono_ns"], item["start_mono_ns"] + int(item["ms"] * 1e6)
         spans = [(s.start_ns / 1e6, s.end_ns / 1e6) for s in monitor.stalls_between(t0, t1)]
@@ -338,11 +340,19 @@ def with_stalled_ms(monitor, slack: dict) -> dict:
 def _stall_monitor(config: GatewayConfig):
     """The host-stall monitor of ``config`` (valter.stall). The loop and the monitor hand
     the GIL to each other within :data:`SWITCH_INTERVAL_S`, so neither delays the other
-    longer (Python's default is 5 ms)."""
+    longer (Python's default is 5 ms). Under SCHED_FIFO the monitor runs one priority above
+    the loop: at the loop's own priority on the loop's one CPU it could not wake while the
+    loop worked (FIFO does not share a CPU between equals), and counted the loop's own long
+    work as host stalls, excusing the gateway's late replies."""
     from valter.stall import StallMonitor
 
     sys.setswitchinterval(SWITCH_INTERVAL_S)
-    return StallMonitor(threshold_s=config.stall_threshold_ms / 1000.0, period_s=STALL_PERIOD_S)
+    p = config.realtime_priority
+    return StallMonitor(
+        threshold_s=config.stall_threshold_ms / 1000.0,
+        period_s=STALL_PERIOD_S,
+        priority=min(p + 1, os.sched_get_priority_max(os.SCHED_FIFO)) if p else 0,
+    )
 
 
 def _freeze_startup_objects() -> None:
