@@ -72,7 +72,9 @@ class SensorPlugin(ABC):
     @abstractmethod
     def measure(self, truth: Truth | None) -> Reading | None:
         """Take one measurement at the ground-truth state ``truth`` (None when no ground
-        truth was received and ``needs_truth`` is False); None publishes nothing."""
+        truth was received and ``needs_truth`` is False); None publishes nothing. Called
+        from the process's worker thread, not its main thread (which keeps the shutdown
+        bounded: a call that never returns ends the process 3 s after the stop signal)."""
 
     @classmethod
     def build_parser(cls, prog: str | None = None) -> argparse.ArgumentParser:
