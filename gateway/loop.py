@@ -28,7 +28,6 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import gc
-import os
 import signal
 import sys
 import time
@@ -347,11 +346,11 @@ def _stall_monitor(config: GatewayConfig):
     from valter.stall import StallMonitor
 
     sys.setswitchinterval(SWITCH_INTERVAL_S)
-    p = config.realtime_priority
+    p = config.realtime_priority  # at most 98 (gateway.options), so p + 1 is allowed
     return StallMonitor(
         threshold_s=config.stall_threshold_ms / 1000.0,
         period_s=STALL_PERIOD_S,
-        priority=min(p + 1, os.sched_get_priority_max(os.SCHED_FIFO)) if p else 0,
+        priority=p + 1 if p else 0,
     )
 
 

@@ -16,7 +16,8 @@ tick's sample check). The window's start is the
 cut-off (:meth:`NextRequest.cutoff_ns`): the samples are polled and checked once more
 then, and the request is answered with the latest of them; the slack checks the rest after
 the reply. The window is wide because the grid is only estimated (from reads that are all
-late by something) and a controller's requests jitter on it.
+late by something) and a controller's requests jitter on it. A session's first request
+has no window: its due time is known only once a reply was sent.
 """
 
 from __future__ import annotations

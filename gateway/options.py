@@ -14,7 +14,7 @@ from valter.bus.config import ENDPOINT
 from valter.bus.keys import CHUNK_PATTERN
 from valter.line import LineUrlKind
 from valter.protocol.wire_types import STEP_MAX_DEG, STEP_MAX_MM, TOTAL_MAX_DEG, TOTAL_MAX_MM
-from valter.realtime import CPUS, PRIORITY
+from valter.realtime import CPUS
 from valter.schema import Axis, Bool, Enum, Float, Int, List, Text, spec
 
 PATH = Text(r"[^\x00]{0,4096}", "a file path, or empty for none")
@@ -51,10 +51,10 @@ class LineOptions:
         Float(0.05, 60.0, "s"), "longest wait between reopen attempts", default=5.0, metavar="S"
     )
     realtime_priority: int = spec(
-        PRIORITY,
-        "SCHED_FIFO priority of the loop thread and the stall monitor (1-99; needs root, "
-        "CAP_SYS_NICE or an rtprio limit; refused at start if not allowed); 0: the normal "
-        "scheduler",
+        Int(0, 98),
+        "SCHED_FIFO priority of the loop thread (1-98; the stall monitor runs one above it; "
+        "needs root, CAP_SYS_NICE or an rtprio limit; refused at start if not allowed); 0: "
+        "the normal scheduler",
         default=0,
         metavar="PRIO",
     )

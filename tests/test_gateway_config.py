@@ -41,7 +41,7 @@ def test_defaults_are_valid_and_complete():
         ({"sources": ["bad key!"]}, ["sources", "KIND/ID"]),
         ({"standoff_mm": 500}, ["standoff_mm = 500", "within"]),
         ({"baud": True}, ["baud = True"]),
-        ({"realtime_priority": 100}, ["realtime_priority = 100", "[0, 99]"]),
+        ({"realtime_priority": 99}, ["realtime_priority = 99", "[0, 98]"]),
         ({"cpus": [0, -1]}, ["cpus = [0, -1]", "CPU numbers, each integer in [0, 4095]"]),
         ({"stall_threshold_ms": 1.0}, ["stall_threshold_ms = 1.0", "[1.5, 1000]"]),
         ({"workpiece": "[" * 50_000}, ["workpiece = '[[", "nested too deeply"]),  # was a traceback

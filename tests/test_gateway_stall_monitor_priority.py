@@ -45,3 +45,13 @@ def test_the_loops_own_work_is_not_a_host_stall_on_one_cpu_under_sched_fifo() ->
     assert len(stalled) <= 1, (monitor.scheduling, [s.duration_s for s in monitor.stalls()])
     if priority:
         assert f"SCHED_FIFO {priority + 1}" in monitor.scheduling, monitor.scheduling
+
+
+def test_a_loop_priority_the_monitor_cannot_rise_above_is_refused() -> None:
+    """99, the highest SCHED_FIFO priority, would leave the monitor at the loop's own."""
+    import pytest
+
+    from gateway.config import ConfigError
+
+    with pytest.raises(ConfigError, match="98"):
+        build_config({"port": "mem", "realtime_priority": 99})
