@@ -165,6 +165,8 @@ class GatewayRecorder:
         self.recorder.write(topic, fields)
         if topic == "/alter/location":
             self._cell.take_location(fields)
+        elif topic == "/alter/start":
+            self._cell.new_session()
 
     def write_event(self, kind: str, text: str) -> None:
         self.recorder.write(

@@ -30,3 +30,17 @@ def test_tf_and_scene_at_most_50_hz_plots_every_cycle(period_us: int, stride: in
     with_scene = [k for k, topics in enumerate(per_cycle) if "/tf" in topics]
     assert with_scene == list(range(0, 20, stride))
     assert all(("/scene" in topics) == ("/tf" in topics) for topics in per_cycle)
+
+
+def test_each_session_starts_with_tf_and_scene() -> None:
+    """The first of each n counts from each ALTER session's first cycle (the recorder tells
+    the cell at every ALTER_START)."""
+    cell = RecordedCell({"standoff_mm": 60.0})
+    tf_at = []
+    for session in range(2):
+        cell.new_session()
+        for k in range(7):
+            topics = {t for t, _ in cell.cycle(0, [0, -90, 90, 0, 0, 0], 60.5, 0.4, 5.0, 4000)}
+            if "/tf" in topics:
+                tf_at.append((session, k))
+    assert tf_at == [(0, 0), (0, 5), (1, 0), (1, 5)]

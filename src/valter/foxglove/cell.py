@@ -9,7 +9,8 @@ the probe frame's +z along the configured ``beam_tool``, the beam as long as the
 standoff of the sample the cycle used (a stub while holding). Channels: ``/plot/standoff``
 and ``/plot/latency`` (JSON, :mod:`.channels`) one message per cycle; ``/tf``
 (foxglove.FrameTransforms) and ``/scene`` (foxglove.SceneUpdate: the arm, the beam) one per
-cycle up to :data:`SCENE_RATE_HZ`, every n-th cycle above it (the first of each n): a 3D
+cycle up to :data:`SCENE_RATE_HZ`, every n-th cycle above it (the first of each n, counted
+from each session's first cycle): a 3D
 panel gains nothing from 250 updates a second, and at 4 ms cycles their encoding was a
 third of the gateway's bookkeeping. The gateway's own channels keep every cycle.
 """
@@ -91,6 +92,10 @@ class RecordedCell:
         self._desired_mm = config.get("standoff_mm")
         self._tool: np.ndarray | None = None
         self._histogram = LatencyHistogram()
+        self._cycles = 0
+
+    def new_session(self) -> None:
+        """ALTER started: its first cycle gets ``/tf`` and ``/scene``."""
         self._cycles = 0
 
     def take_location(self, fields: dict[str, Any]) -> None:
