@@ -12,7 +12,12 @@ entry-point group so that ``valter sensor list`` shows it.
 
 Exit codes of a plugin process: 0 stopped by SIGINT/SIGTERM, 1 runtime failure (e.g. the
 Zenoh session cannot be opened, or the plugin still running 3 s after the stop signal:
-it then writes its threads' stacks to stderr and exits at once), 2 bad usage.
+it then writes its threads' stacks to stderr and exits at once), 2 bad usage. A signal
+that comes while the process starts, before its options are read, ends it as the
+signal's default action does (no exit code). The 3 s bound holds for work that lets
+Python run (a wait on I/O, a lock, a sleep, Python code): a C call that keeps the GIL
+(some drivers' blocking reads) delays the shutdown until it returns, and only the
+parent's SIGKILL bounds that.
 """
 
 from __future__ import annotations
@@ -23,6 +28,7 @@ import os
 import signal
 import sys
 import threading
+import time
 from abc import ABC, abstractmethod
 from typing import TYPE_CHECKING, ClassVar
 
@@ -74,7 +80,8 @@ class SensorPlugin(ABC):
         """Take one measurement at the ground-truth state ``truth`` (None when no ground
         truth was received and ``needs_truth`` is False); None publishes nothing. Called
         from the process's worker thread, not its main thread (which keeps the shutdown
-        bounded: a call that never returns ends the process 3 s after the stop signal)."""
+        bounded: a call that never returns ends the process 3 s after the stop signal,
+        unless it keeps the GIL: see the module docstring)."""
 
     @classmethod
     def build_parser(cls, prog: str | None = None) -> argparse.ArgumentParser:
@@ -175,8 +182,10 @@ def _run_until_stopped(
     stop_requested = threading.Event()
     runners: list[PluginRunner] = []
     code: list[int] = []
+    stopped_at: list[float] = []
 
     def on_signal(_signum: int, _frame: object) -> None:
+        stopped_at.append(time.monotonic())
         stop_requested.set()
         for runner in runners:
             runner.stop()
@@ -211,7 +220,8 @@ def _run_until_stopped(
     worker.start()
     while worker.is_alive() and not stop_requested.is_set():
         worker.join(0.5)  # a timed join: the signal handlers run meanwhile
-    worker.join(SHUTDOWN_DEADLINE_S)
+    if stopped_at:  # the deadline counts from the signal, not from this join's start
+        worker.join(max(0.0, stopped_at[0] + SHUTDOWN_DEADLINE_S - time.monotonic()))
     if worker.is_alive():
         print(
             f"{prog}: still running {SHUTDOWN_DEADLINE_S:g} s after the stop signal; "
