@@ -5,12 +5,14 @@ takes about twice as long for seconds at a time, while the stall monitors see no
 the kernel counts no steal time (the vCPU runs, only slower). Every figure of the other
 wall-clock sections (the gateway's reply time, what its loop fits into a 4 ms cycle) moves
 with it, so this section measures it beside them: each CPU in turn, the same work (dict
-updates, the interpreter's own speed rather than numpy's) every :data:`PAUSE_S`, the best
-of two tries a window; a window over :data:`SLOW_FACTOR` times the CPU's fast speed (its
-10th percentile) counts as slow. Steal: the kernel's count for that CPU over the probe
-(/proc/stat), in milliseconds.
+updates, the interpreter's own speed rather than numpy's) with :data:`PAUSE_S` between
+windows, the best of two tries a window; a window over :data:`SLOW_FACTOR` times the CPU's
+fast speed (its 10th percentile, of at least :data:`MIN_WINDOWS` windows) counts as slow.
+The longest slow stretch is the longest run of slow windows times their mean spacing.
+Steal: the kernel's count for that CPU over the probe (/proc/stat), in milliseconds.
 
-``python -m bench cpu_speed`` (``--quick``: 5 s a CPU; else 30 s).
+``python -m bench cpu_speed`` (``--quick``: 5 s a CPU; else 30 s) rewrites this section of
+docs/benchmarks.md, as every ``python -m bench`` run does.
 """
 
 from __future__ import annotations
@@ -28,6 +30,8 @@ WORK_ITEMS = 50_000
 PAUSE_S = 0.2
 #: a window this many times slower than the CPU's 10th percentile is slow
 SLOW_FACTOR = 1.5
+#: fewer windows give no 10th percentile worth the name
+MIN_WINDOWS = 10
 
 
 def work_s(items: int = WORK_ITEMS) -> float:
@@ -54,8 +58,10 @@ class Speed:
 
 def speed_of(times_s: Sequence[float]) -> Speed:
     """Summarise the windows' times (s, in the order taken)."""
-    if not times_s:
-        raise ValueError("no windows: the probe ran for less than one")
+    if len(times_s) < MIN_WINDOWS:
+        raise ValueError(
+            f"{len(times_s)} windows; at least {MIN_WINDOWS} are needed for a 10th percentile"
+        )
     xs = sorted(times_s)
     fast = xs[len(xs) // 10]
     slow = [t > SLOW_FACTOR * fast for t in times_s]
@@ -110,11 +116,11 @@ def run(quick: bool = False) -> str:
     return "\n".join(
         [
             f"Each CPU for {seconds:g} s in turn, nothing else of this project running: the "
-            f"time of {WORK_ITEMS:,} dict updates (best of two tries) every {PAUSE_S:g} s; "
-            f"slow: over {SLOW_FACTOR:g} times the CPU's 10th percentile.",
+            f"time of {WORK_ITEMS:,} dict updates (best of two tries), with {PAUSE_S:g} s "
+            f"pauses between; slow: over {SLOW_FACTOR:g} times the CPU's 10th percentile.",
             "",
             "| CPU | windows | fast (p10) ms | p50 ms | p90 ms | slow windows | longest slow "
-            "stretch s | steal counted ms |",
+            "stretch s (run x mean spacing) | steal counted ms |",
             "|---|---|---|---|---|---|---|---|",
             *rows,
         ]

@@ -19,9 +19,9 @@ def test_slow_windows_and_the_longest_stretch_of_them() -> None:
     assert s.p50_ms == pytest.approx(10.0) and s.p90_ms == pytest.approx(21.0)
 
 
-def test_no_window_is_an_error_naming_it() -> None:
-    with pytest.raises(ValueError, match="no windows"):
-        speed_of([])
+def test_too_few_windows_for_a_10th_percentile_are_an_error_naming_them() -> None:
+    with pytest.raises(ValueError, match="3 windows; at least 10"):
+        speed_of([0.01, 0.02, 0.01])
 
 
 def test_the_probe_runs_on_each_cpu_and_restores_the_affinity() -> None:
