@@ -32,6 +32,7 @@ import signal
 import sys
 import time
 from collections import deque
+from typing import TYPE_CHECKING, Any
 
 from gateway.bookkeeping import Bookkeeping
 from gateway.config import GatewayConfig
@@ -53,6 +54,9 @@ from valter import realtime
 from valter.allocator import PeriodicTrim
 from valter.protocol import CycleRequest
 from valter.response_attribution import overlap
+
+if TYPE_CHECKING:
+    from valter.stall import StallMonitor
 
 #: how long the loop keeps running after a stop, so the controller's last messages are
 #: acknowledged (DDCMP ack_delay is 20 ms; a LOCATION_REPORT takes 32 ms at 19200 baud)
@@ -324,7 +328,7 @@ class Gateway(Dispatch):
         )
 
 
-def with_stalled_ms(monitor, slack: dict) -> dict:
+def with_stalled_ms(monitor: StallMonitor, slack: dict[str, Any]) -> dict[str, Any]:
     """The slack's summary with, for each of its ``loop_long_slices``, ``stalled_ms``: how
     much of the item ``monitor`` saw stalled (ms). A hypervisor that charges a pause to the
     running thread makes a paused item look like one that worked; its stalled time tells
