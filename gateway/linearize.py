@@ -24,6 +24,7 @@ from gateway.modes import Rows
 from gateway.redundancy import puma_secondary, roll_scale
 from valter.protocol import AlterStart
 from valter.protocol.messages import DEG
+from valter.protocol.timing import cycle_stride
 
 #: WORLD twist (m, rad) -> ALTER units (mm, deg)
 UNITS = np.array([1000.0] * 3 + [math.degrees(1.0)] * 3)
@@ -33,11 +34,6 @@ UNITS = np.array([1000.0] * 3 + [math.degrees(1.0)] * 3)
 #: standoff, is linearised every cycle). At 4 ms cycles the roll was a third of the loop's
 #: preparation, and the whole loop more than this VM's CPU gave it.
 ROLL_RATE_HZ = 50.0
-
-
-def roll_stride(period_s: float) -> int:
-    """Every how many cycles of ``period_s`` (s) the roll velocity is computed."""
-    return max(1, math.ceil(1.0 / (ROLL_RATE_HZ * period_s) - 1e-9))
 
 
 def beam_axes(beam_tool: tuple[float, float, float]) -> tuple[np.ndarray, ...]:
@@ -116,7 +112,7 @@ class Linearization:
 
         self.config, self.start = config, start
         self.period_s = start.cycle_us / 1e6
-        self.roll_every = roll_stride(self.period_s)
+        self.roll_every = cycle_stride(self.period_s, ROLL_RATE_HZ)
         self.b, self.u, self.v = beam_axes(config.beam_tool)
         axis = int(np.argmax(np.abs(self.b)))
         self._others = [i for i in (0, 1, 2) if i != axis]

@@ -18,7 +18,6 @@ third of the gateway's bookkeeping. The gateway's own channels keep every cycle.
 from __future__ import annotations
 
 import json
-import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -40,16 +39,11 @@ from valter.foxglove.channels import (
 from valter.foxglove.convert import tool_in_flange
 from valter.kinematics.dh import link_frames
 from valter.paths import BEAM_TOOL
+from valter.protocol.timing import cycle_stride
 from valter.ros2.messages import probe_in_tool
 
 #: the most ``/tf`` and ``/scene`` messages a second (cycles up to 50 Hz: all of them)
 SCENE_RATE_HZ = 50.0
-
-
-def scene_stride(period_us: int) -> int:
-    """Every how many cycles of ``period_us`` (µs) ``/tf`` and ``/scene`` get a message:
-    1 at 28 ms cycles, 5 at 4 ms."""
-    return max(1, math.ceil(1e6 / SCENE_RATE_HZ / period_us - 1e-9))
 
 
 @dataclass(frozen=True)
@@ -115,7 +109,7 @@ class RecordedCell:
         """(topic, encoded message) of one cycle at wall time ``t_ns``: the joints (deg)
         the reply was computed at, the standoff of the sample used (None while holding),
         the cycle's period (µs, ALTER_START): ``/tf`` and ``/scene`` only on every
-        :func:`scene_stride`-th cycle."""
+        :func:`valter.protocol.timing.cycle_stride`-th cycle (5th at 4 ms)."""
         echo = standoff_mm is not None
         error = error_of(standoff_mm, self._desired_mm)
         plots = [
@@ -123,7 +117,7 @@ class RecordedCell:
             (LATENCY, self._histogram.message(latency_ms, margin_ms).encode()),
         ]
         self._cycles += 1
-        if (self._cycles - 1) % scene_stride(period_us):
+        if (self._cycles - 1) % cycle_stride(period_us / 1e6, SCENE_RATE_HZ):
             return plots
         frames = link_frames(np.radians(np.asarray(joints_deg, dtype=float)))
         flange = frames[-1]  # the DH frames 0..6: the last is the flange

@@ -47,6 +47,12 @@ PAYLOAD_BYTES = {
 REPLY_PAYLOAD = PAYLOAD_BYTES["ALTER_DATA"]
 
 
+def cycle_stride(cycle_s: float, rate_hz: float) -> int:
+    """Every how many cycles of ``cycle_s`` (s) work limited to ``rate_hz`` (per second)
+    runs: 1 for cycles of 1 / ``rate_hz`` or longer, e.g. 5 at 4 ms cycles and 50 Hz."""
+    return max(1, math.ceil(1.0 / (rate_hz * cycle_s) - 1e-9))
+
+
 def byte_time(baud: int) -> float:
     """Seconds one byte occupies the line at ``baud`` (8N1)."""
     if baud <= 0:
