@@ -81,6 +81,7 @@ class EventOutput:
         }
         if emulator.clock is None:
             summary["lateness"] = emulator.lateness.summary()
+            summary["request_lateness"] = emulator.request_timing.lateness.summary()
         self.events(session.events)
         if self.json_events and not self.failed:
             self._write([summary])

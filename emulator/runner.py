@@ -32,6 +32,7 @@ from emulator.controller import Controller
 from emulator.events_out import EventOutput
 from emulator.options import EmulatorOptions
 from emulator.ports import PortError
+from emulator.request_timing import RequestTiming
 from emulator.serial_side import SerialSide
 from emulator.session import ControllerSession
 from emulator.terminal import Terminal
@@ -67,6 +68,7 @@ class Emulator:
         self.clock = LockstepClock(controller.cycle_s) if options.lockstep else None
         self.wall = WallClock(controller.cycle_s)
         self.lateness = Lateness(controller.cycle_s)
+        self.request_timing = RequestTiming(serial, controller.cycle_s)
         self.flushed = True  # False if exit_when_done gave up waiting for the host
         self._wakeup = Wakeup()
         self._done: tuple[int, float] | None = None  # exit code and flush deadline
@@ -196,7 +198,7 @@ class Emulator:
             # bytes that arrived meanwhile (the host's replies).
             self.wall.t0 += late
             self._service(*self._wait(0.0))
-        self._cycle()
+        self._cycle(due)
         return None
 
     def _idle_deadline(self) -> float | None:
@@ -254,8 +256,10 @@ class Emulator:
         self._send()
         self.out.events(self.session.events)
 
-    def _send(self) -> None:
-        self.serial.send(self.session.data_to_send(), self.now())
+    def _send(self, deadline: float | None = None) -> None:
+        """Queue the session's output, hand the port what is due; ``deadline``: this is
+        the output of the wall-clock cycle due then (followed to the port)."""
+        self.request_timing.send(self.session.data_to_send(), self.now(), deadline)
 
     def _check_program_start(self) -> None:
         running = self.controller.running
@@ -263,8 +267,8 @@ class Emulator:
             self.session.emit("program_start", name=self.controller.status().program)
         self._was_running = running
 
-    def _cycle(self) -> None:
-        """Apply the faults scheduled for the next cycle, run it, write its output."""
+    def _cycle(self, deadline: float | None = None) -> None:
+        """Apply the next cycle's scheduled faults, run it (wall: due at ``deadline``), send."""
         cycle = self.controller.cycle + 1
         schedule = self.serial.schedule
         if self.clock is not None:
@@ -275,10 +279,11 @@ class Emulator:
             self.controller.stop(ErrorCode.ESTOP, "*E-STOP*: arm power off")
         if cycle == schedule.reopen_at:
             path, dropped = self.serial.reopen()
+            self.request_timing.forget()
             self.session.start(self.now())
             self.session.emit("port_reopened", serial=path, dropped_bytes=dropped)
         result = self.session.run_cycle(self.now())
-        self._send()  # the request first: the host is waiting for it
+        self._send(deadline)  # the request first: the host is waiting for it
         if result.events:
             self.terminal.show(result.events)
             for event in self.session.events:

@@ -62,15 +62,21 @@ class SerialSide:
             if data or time.perf_counter() > end:
                 return data
 
-    def send(self, data: bytes, now: float) -> None:
-        """Queue ``data`` written at ``now`` through the faults; hand over what is due."""
+    def send(self, data: bytes, now: float) -> float | None:
+        """Queue ``data`` written at ``now`` through the faults; hand over what is due.
+        Returns when the first byte queued may start on the line (later than ``now`` if a
+        delay fault holds it), or None if nothing was queued (no data, or muted)."""
+        first: float | None = None
         if data:
             if self.muted:
                 self.discarded += len(data)
             else:
                 for release, piece in self.faults.apply(data, now):
                     self.output.put(piece, release)
+                    if first is None and piece:
+                        first = release
         self.output.pump(self.port, now)
+        return first
 
     def next_time(self) -> float | None:
         """When queued bytes are next due on the line, or None."""

@@ -21,7 +21,8 @@ def controller_running(program: Path, baud: int, *flags: str) -> Iterator[tuple[
     real cycles), executing program ``conform`` of the file ``program``, with real-time
     priority (protocols/conformance.md section 1: a device on the same PC gets it too) and
     ``flags``. Yields its serial port (its first stdout line) and a dict that holds its
-    summary event (how late it started its cycles) once it is stopped, at the exit."""
+    summary event (how late it started its cycles and its requests reached the pty) once
+    it is stopped, at the exit."""
     emulator = subprocess.Popen(
         [
             *EMULATOR, "--pty", "--no-truth", "--clock", "wall", "--baud", str(baud),
@@ -41,3 +42,10 @@ def controller_running(program: Path, baud: int, *flags: str) -> Iterator[tuple[
         for line in emulator.communicate(timeout=20)[0].splitlines():
             if line.startswith("{") and (event := json.loads(line)).get("event") == "summary":
                 summary.update(event)
+
+
+def starved_ms(summary: dict) -> float:
+    """How late, at worst, the emulator's own process made a cycle (ms, its summary, docs/
+    emulator.md "Wall"): its start (``lateness``) or its request's first byte reaching
+    the pty (``request_lateness``: the cycle's work and the paced hand-over included)."""
+    return max(summary.get(k, {}).get("max_ms", 0.0) for k in ("lateness", "request_lateness"))

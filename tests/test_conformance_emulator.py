@@ -15,7 +15,7 @@ import warnings
 
 import pytest
 
-from tests.conformance_controller import controller_running
+from tests.conformance_controller import controller_running, starved_ms
 from tests.scheduling import realtime
 from valter.conformance.program import PROGRAM
 
@@ -58,15 +58,16 @@ def run_against_emulator(
 @pytest.mark.parametrize("baud", [9600, 19200, 38400])
 def test_the_emulator_passes_at_each_rate(tmp_path, baud):
     result, emulator = run_against_emulator(tmp_path, baud)
-    lateness = emulator.get("lateness", {})
+    starved = starved_ms(emulator)
     judged = [r for r in result["results"] if r["required"]]
-    # The emulator measures how late it started each cycle. When this machine starved it
+    # The emulator measures how late it started each cycle and how late each request then
+    # reached the pty (docs/emulator.md, "Wall"). When this machine starved it
     # for longer than the smallest host deadline the spec allows (5 ms, TIM-4), what timing
     # decides (misses, the time-outs and early session ends they cause) is the machine's
     # doing, not the code's: a real controller's clock is punctual. Then only the rules
     # timing cannot change are asserted, and the test says so.
     paused = result["figures"]["host_stalls"]["worst_ms"]  # what the suite's monitor saw
-    loaded = lateness.get("max_ms", 0.0) > 5.0 or paused > 5.0
+    loaded = starved > 5.0 or paused > 5.0
     if loaded:
         judged = [
             r
@@ -75,13 +76,13 @@ def test_the_emulator_passes_at_each_rate(tmp_path, baud):
             or r["rule"].startswith(("MSG-", "VER-", "SES-13"))
         ]
         warnings.warn(
-            f"emulator started cycles up to {lateness['max_ms']} ms late, the suite saw a "
+            f"emulator made cycles up to {starved} ms late, the suite saw a "
             f"{paused:.1f} ms pause (machine loaded): "
             f"timing-dependent checks not asserted at {baud} baud",
             stacklevel=1,
         )
     failed = [f"{r['rule']} {r['check']}: {r['detail']}" for r in judged if r["verdict"] == "fail"]
-    assert not failed, (failed, lateness)
+    assert not failed, (failed, emulator.get("lateness"), emulator.get("request_lateness"))
     if loaded:
         return
     open_ = [
@@ -124,6 +125,6 @@ def test_error_version_from_the_host_ends_alter(tmp_path):
     )
     check = next(r for r in result["results"] if r["check"] == "version_end")
     if check["verdict"] == "not-run":  # an earlier session ended early: only if it ran late
-        assert emulator.get("lateness", {}).get("max_ms", 0.0) > 5.0, check
+        assert starved_ms(emulator) > 5.0, check
         return
     assert check["rule"] == "VER-4" and check["verdict"] == "pass", check

@@ -13,7 +13,7 @@ from xml.etree import ElementTree as ET
 
 import pytest
 
-from tests.conformance_controller import controller_running
+from tests.conformance_controller import controller_running, starved_ms
 from tests.scheduling import realtime
 from valter.conformance.rules import checks_of
 
@@ -26,8 +26,8 @@ def vendor_run(
 ) -> tuple[int, ET.Element, str, float]:
     """The guide's commands; ``pause_s``: SIGSTOP the suite that long, 4 s into its run
     (inside the third session, the 3.5 s one), as a paused test PC would. Returns the exit
-    code, the JUnit file, the table, and how late the emulator started its latest cycle
-    (ms, its own summary: how much this machine starved it)."""
+    code, the JUnit file, the table, and how late the emulator made its latest cycle or
+    request (ms, its own summary: how much this machine starved it)."""
     program = tmp_path / "conform.v2"
     printed = subprocess.run(
         [*VALTER, "conformance", "--print-program"], capture_output=True, text=True, check=True
@@ -59,12 +59,12 @@ def vendor_run(
             time.sleep(pause_s)
             suite.send_signal(signal.SIGCONT)
         out, _ = suite.communicate(timeout=240)
-    late_ms = summary.get("lateness", {}).get("max_ms", 0.0)
-    return suite.returncode, ET.parse(junit).getroot(), out, late_ms
+    return suite.returncode, ET.parse(junit).getroot(), out, starved_ms(summary)
 
 
-# its timing verdicts judge the processes: run alone (make test); under a second worker's load
-# the emulator's requests came 5.7 ms late while its own lateness figure stayed under 5 ms
+# its timing verdicts judge the processes: run alone (make test). CI once saw a request 10.1 ms
+# late while the emulator's start lateness stayed under 5 ms (its request lateness, which
+# follows the request to the pty, did not exist yet)
 @pytest.mark.wallclock
 def test_every_verdict_names_a_rule_of_the_spec_and_the_exit_code_matches(tmp_path):
     # the test PC pauses 300 ms mid-run (README: "reports a paused machine as inconclusive

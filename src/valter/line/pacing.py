@@ -35,6 +35,19 @@ class OutputLine:
     def pending(self) -> int:
         return sum(len(c) for _, c in self._chunks)
 
+    @property
+    def handed(self) -> int:
+        """Bytes taken off the queue so far: written to the port, or overrun."""
+        return self.written + self.overrun
+
+    def free_at(self) -> float:
+        """When the line will have carried every byte queued now (s; with nothing queued,
+        when the last byte handed to the port finished on the line)."""
+        t = self._cursor
+        for release, data in self._chunks:
+            t = max(t, release) + len(data) * self.byte_s
+        return t
+
     def put(self, data: bytes, release: float) -> None:
         """Queue ``data``; its first byte starts on the line no earlier than ``release``."""
         if data:
