@@ -183,6 +183,7 @@ def register(
     rotation, translation = np.eye(3), np.zeros(3)  # nominal -> real
     limit = reject_mm
     for iteration in range(1, iterations + 1):
+        used_limit = limit  # the rejection this iteration's points were kept by
         back = (points - translation) @ rotation  # measured points in the nominal frame
         closest, distance, faces = trimesh.proximity.closest_point(mesh, back)
         normals = mesh.face_normals[faces]
@@ -214,7 +215,11 @@ def register(
         if iteration > 3:
             spread = 1.4826 * float(np.median(np.abs(residual[keep]))) + 1e-6
             limit = min(limit, max(5.0 * spread, 3.0 * noise_mm))
-        if np.linalg.norm(gradient[good] / values[good]) < 1e-5:  # the observable part
+        # converged: the step in the observable directions is under 1 % of the probe's
+        # noise (on a faceted model the closest faces change from step to step, so the step
+        # never falls much below ~1e-4 mm) with the rejection settled (within 1 %)
+        settled = iteration > 3 and limit >= 0.99 * used_limit
+        if settled and np.linalg.norm(gradient[good] / values[good]) < 0.01 * noise_mm:
             break
     rms = float(np.sqrt(np.mean(residual[keep] ** 2)))
     # a posteriori: points noisier than the probe's noise (the pose they were taken at is
