@@ -175,6 +175,19 @@ def test_insecure_is_the_operators_explicit_choice() -> None:
     assert "WARNING" in done.stderr and "without authentication" in done.stderr
 
 
+def _catches(proc: subprocess.Popen, signum: int, within_s: float) -> bool:
+    """Whether ``proc`` handles ``signum`` within ``within_s`` (its SigCgt mask in
+    /proc/PID/status: the handler installed); False if it ended or never did."""
+    deadline = time.monotonic() + within_s
+    while proc.poll() is None and time.monotonic() < deadline:
+        with open(f"/proc/{proc.pid}/status") as status:
+            caught = next(int(line.split()[1], 16) for line in status if line.startswith("SigCgt:"))
+        if caught >> (signum - 1) & 1:
+            return True
+        time.sleep(0.02)
+    return False
+
+
 def test_the_sensor_plugin_refuses_an_open_listener_too(tmp_path: Path) -> None:
     """An unauthenticated sensor listener would take ground truth from anyone, and the
     plugin would sign samples measured at a pose an attacker chose; multicast scouting
@@ -193,8 +206,9 @@ def test_the_sensor_plugin_refuses_an_open_listener_too(tmp_path: Path) -> None:
     assert "without authentication" in done.stderr and "Traceback" not in done.stderr
     proc = subprocess.Popen([*argv, "--insecure"], stderr=subprocess.PIPE, text=True)
     try:
-        time.sleep(2.0)
-        assert proc.poll() is None  # started
+        # valter.sensors.plugin: a signal before the plugin has read its options ends it as
+        # the default action does; on a loaded machine that took over 2 s (exit -15)
+        assert _catches(proc, signal.SIGTERM, within_s=60.0), "never started"
         proc.send_signal(signal.SIGTERM)
         _, err = proc.communicate(timeout=20)
     finally:
