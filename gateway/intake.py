@@ -17,9 +17,16 @@ the gateway does not accept never reach this queue (the subscription names the c
 sources); :meth:`SampleIntake.count_foreign` counts what a watching subscription saw of
 them, per source, in the slack.
 
+While a backlog waits (more queued, or still in Zenoh's FIFO, than a slice checks), the
+newest sample of each source is checked ahead of it (:meth:`SampleIntake.ahead`), so the
+requests are served fresh samples however long the backlog takes to clear; when the queue
+reaches such a sample it is neither checked nor recorded again (at most
+:data:`AHEAD_KEPT` are remembered, more than the FIFOs and the queue can hold).
+
 Recording: every accepted sample (the replay needs them), and a bounded sample of the
 rejected ones (:data:`REJECTED_RECORD_RATE` per second, :data:`REJECTED_RECORD_BURST` at
-once); the counts cover them all.
+once); the counts cover them all. A sample checked ahead is recorded then, before the
+older ones of the backlog.
 """
 
 from __future__ import annotations
@@ -32,13 +39,16 @@ from typing import Any, Protocol
 
 from gateway.correction import Measurement
 from gateway.safety import MAX_SAMPLE_BYTES, SampleGate
-from gateway.telemetry import SensorMessage
+from gateway.telemetry import POLL_LIMIT, SAMPLE_QUEUE, SensorMessage
 from gateway.throttle import TokenBucket
 from valter.protocol import CycleRequest
 
 #: rejected samples recorded at most per second on average, and at once
 REJECTED_RECORD_RATE = 20.0
 REJECTED_RECORD_BURST = 100.0
+#: samples checked ahead whose copy in the queue is still to come, remembered per source
+#: (a copy waits in Zenoh's FIFO or the queue, which hold fewer than this)
+AHEAD_KEPT = SAMPLE_QUEUE + 4 * POLL_LIMIT
 
 
 class Verdict(Protocol):
@@ -72,9 +82,20 @@ class SampleIntake:
         self._rejected_records = TokenBucket(REJECTED_RECORD_RATE, REJECTED_RECORD_BURST)
         #: rejected samples not recorded (the bounded sample left them out)
         self.unrecorded = 0
+        #: (key, data) of the samples checked ahead whose queued copy has not come yet
+        self._ahead: dict[tuple[str, bytes], None] = {}
+        #: samples checked ahead of a backlog
+        self.checked_ahead = 0
 
     def __len__(self) -> int:
         return len(self.inbox)
+
+    def summary(self) -> dict[str, int]:
+        """The gateway summary's counts of the intake's own (docs/gateway.md)."""
+        return {
+            "samples_rejected_unrecorded": self.unrecorded,
+            "samples_checked_ahead": self.checked_ahead,
+        }
 
     def take(self, messages: Iterable[SensorMessage]) -> None:
         self.inbox.extend(messages)
@@ -114,20 +135,42 @@ class SampleIntake:
 
     def drain(self, budget_ns: int | None = None) -> bool:
         """Check and record the queued samples, oldest first, for at most ``budget_ns``
-        (None: all). True if samples remain."""
+        (None: all), skipping those already checked ahead. True if samples remain."""
         end = None if budget_ns is None else time.monotonic_ns() + budget_ns
-        inbox, gate, record = self.inbox, self.gate, self.record
+        inbox, ahead = self.inbox, self._ahead
         while inbox:
             message = inbox.popleft()
-            verdict = gate.verdict(self.check(message))
-            if record is not None:
-                if verdict == "accepted" or self._rejected_records.allow():
-                    record(message, verdict)
-                else:
-                    self.unrecorded += 1
+            if ahead and ahead.pop((message.key, message.data), 0) is None:
+                continue
+            self._check_and_record(message)
             if end is not None and time.monotonic_ns() > end:
                 break
         return bool(inbox)
+
+    def ahead(self, newest: Iterable[SensorMessage]) -> None:
+        """Check and record now, ahead of the backlog, the newest sample of each source:
+        those of ``newest`` (still in Zenoh's FIFO: :meth:`gateway.telemetry.Telemetry.
+        newest`), else the source's last one queued; each once."""
+        latest = {m.key: m for m in self.inbox}
+        latest.update((m.key, m) for m in newest)
+        ahead = self._ahead
+        for message in latest.values():
+            ident = (message.key, message.data)
+            if message.size > MAX_SAMPLE_BYTES or ident in ahead:
+                continue  # an oversized one cannot serve; it waits for its turn
+            self._check_and_record(message)
+            self.checked_ahead += 1
+            ahead[ident] = None
+            if len(ahead) > AHEAD_KEPT * max(1, len(self.gate.sources)):
+                del ahead[next(iter(ahead))]
+
+    def _check_and_record(self, message: SensorMessage) -> None:
+        verdict = self.gate.verdict(self.check(message))
+        if self.record is not None:
+            if verdict == "accepted" or self._rejected_records.allow():
+                self.record(message, verdict)
+            else:
+                self.unrecorded += 1
 
     def count_foreign(self, seen: Iterable[tuple[str, int]]) -> None:
         """Count samples seen on sensor keys the gateway does not accept (key, size)."""

@@ -104,8 +104,7 @@ class Gateway(Dispatch):
         self._timer_due = 0.0  # when it fires (time.monotonic)
         self.next_request = NextRequest(wall_clock=config.clock != "lockstep")
         self.samples = SampleFeed(
-            self.intake, lambda: self.books.telemetry.poll() if self.books.telemetry else (),
-            self.slack, self.next_request,
+            self.intake, lambda: self.books.telemetry, self.slack, self.next_request,
             lambda s, name, f: self._loop.call_later(s, self.times.timed, name, f),
             lambda: self.session.alter is not None, self.path.propose,
         )  # fmt: skip
@@ -322,7 +321,7 @@ class Gateway(Dispatch):
     def summary(self) -> dict:
         return self.books.summary(
             **self.path.summary(),
-            samples_rejected_unrecorded=self.intake.unrecorded,
+            **self.intake.summary(),
             **with_stalled_ms(self.stall, self.slack.summary()),
             **self._trim.summary(),
         )

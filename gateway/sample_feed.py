@@ -14,6 +14,12 @@ its idle period to its running one (gateway.loop), so the first request's sample
 older than the tick's period. Lockstep: the request's own sample is waited for
 (:class:`gateway.intake.LockstepWait`), so the loop polls and checks at once.
 
+While a backlog waits (a check slice leaves samples queued, or more wait in Zenoh's FIFO
+than a poll takes), each slice also checks the newest sample of each source ahead of it
+(:meth:`gateway.intake.SampleIntake.ahead`, from the bus's ``newest``): a backlog that clears only
+slowly (the checks barely faster than the probe) no longer leaves every request a sample
+older than ``max_age_ms``, which had ended sessions for data loss.
+
 Bounded: a poll takes at most :data:`gateway.telemetry.POLL_LIMIT` samples a source and
 happens only while fewer than :data:`REFILL_BELOW` wait to be checked, so under a flood
 the rest stays in Zenoh's bounded FIFO (its back-pressure applies) and the gateway's own
@@ -24,7 +30,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable, Iterable
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, Protocol
 
 from gateway.intake import SampleIntake
 from gateway.next_request import NextRequest
@@ -40,23 +46,33 @@ REFILL_BELOW = POLL_LIMIT
 CallLater = Callable[[float, str, Callable[[], None]], object]
 
 
+class SampleSource(Protocol):
+    """What the feed takes samples from (:class:`gateway.telemetry.Telemetry`)."""
+
+    def poll(self) -> Iterable[SensorMessage]:
+        """The samples received since the last call, oldest first (a bounded number)."""
+
+    def newest(self) -> Iterable[SensorMessage]:
+        """Per source, the newest sample received, if no poll has taken it yet."""
+
+
 class SampleFeed:
-    """Polls ``source`` (the samples received since its last call) into ``intake``; the
-    checks run as ``slack`` items. ``active``: whether an ALTER session runs;
+    """Polls the ``bus`` (None until Zenoh is up) into ``intake``; the checks run as
+    ``slack`` items. ``active``: whether an ALTER session runs;
     ``propose``: given the latest checked sample in the slack item that follows the
     cut-off's check, to compute the next reply ahead (its sample is then known)."""
 
     def __init__(
         self,
         intake: SampleIntake,
-        source: Callable[[], Iterable[SensorMessage]],
+        bus: Callable[[], SampleSource | None],
         slack: Slack,
         next_request: NextRequest,
         call_later: CallLater,
         active: Callable[[], bool],
         propose: Callable[[Measurement | None], None],
     ) -> None:
-        self.intake, self.source, self.slack = intake, source, slack
+        self.intake, self.bus, self.slack = intake, bus, slack
         self.next_request, self.call_later, self.active = next_request, call_later, active
         self._propose = propose
         self._tick: Any = None  # the loop's next sample tick (a timer handle) and its work
@@ -77,15 +93,19 @@ class SampleFeed:
     def poll(self) -> None:
         """Queue what the source received since the last poll (nothing checked), unless
         :data:`REFILL_BELOW` samples or more already wait."""
-        if len(self.intake) < REFILL_BELOW:
-            self.intake.take(self.source())
+        bus = self.bus()
+        if bus is not None and len(self.intake) < REFILL_BELOW:
+            self.intake.take(bus.poll())
 
     def drain(self) -> bool:
-        """Poll, then check and record the queue for one slice; True while more is left,
-        except in the next request's quiet window: the rest then waits for the reply
-        (which queues this again), so the checks never run into the request."""
+        """Poll, then check and record the queue for one slice, and the newest samples
+        ahead of what is left; True while more is left, except in the next request's quiet
+        window: the rest then waits for the reply (which queues this again), so the checks
+        never run into the request."""
         self.poll()
         more = self.intake.drain(SLICE_BUDGET_NS)
+        if (bus := self.bus()) is not None:
+            self.intake.ahead(bus.newest())  # nothing to do without a backlog
         return more and not self.next_request.due_soon(time.monotonic_ns())
 
     def tick(self, now_ns: int, at_once: bool) -> None:

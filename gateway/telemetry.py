@@ -8,6 +8,10 @@ Zenoh channel that the loop drains, so they never take the GIL from the loop.
   cost the loop nothing. :meth:`Telemetry.poll` drains it (about 1.5 us a sample) between
   requests (gateway.sample_feed says when); a payload over :data:`MAX_PAYLOAD_BYTES` is not
   copied (its size is kept, the intake counts it ``oversized``).
+- **Newest sample**: beside each FIFO, a subscription on the same key into a ring of one,
+  so that while a backlog waits in the FIFO the newest sample can serve the requests
+  (:meth:`Telemetry.newest`; its FIFO copy comes later, and the intake neither checks nor
+  records it twice).
 - **Foreign samples**: a second subscription on ``valter/<robot>/sensor/*/*`` into a ring
   channel (:data:`FOREIGN_QUEUE`, oldest dropped) that the loop drains in its slack
   (:meth:`Telemetry.foreign`, keys and sizes only) so that samples on keys it does not
@@ -114,6 +118,12 @@ class Telemetry:
             for source in sources
         ]
         self._accepted = {str(s.key_expr) for s in self._subscribers}
+        self._rings = [
+            session.declare_subscriber(s.key_expr, zenoh.handlers.RingChannel(1))
+            for s in self._subscribers
+        ]
+        #: per source, the samples (key, data) the latest poll took
+        self._taken: list[set[tuple[str, bytes]]] = [set() for _ in self._subscribers]
         self._watcher = session.declare_subscriber(
             sensor_samples_selector(robot), zenoh.handlers.RingChannel(FOREIGN_QUEUE)
         )
@@ -133,17 +143,29 @@ class Telemetry:
         milliseconds of copying."""
         out: list[SensorMessage] = []
         mono, wall = time.monotonic_ns(), time.time_ns()
-        for subscriber in self._subscribers:
-            taken = 0
-            while taken < limit and (sample := subscriber.try_recv()) is not None:
-                taken += 1
-                payload = sample.payload
-                size = len(payload)
-                data = payload.to_bytes() if size <= MAX_PAYLOAD_BYTES else b""
-                att = sample.attachment
-                attachment = att.to_bytes() if att is not None else None
-                key = str(sample.key_expr)
-                out.append(SensorMessage(key, data, mono, wall, None, None, attachment, size))
+        for subscriber, taken in zip(self._subscribers, self._taken, strict=True):
+            count = 0
+            while count < limit and (sample := subscriber.try_recv()) is not None:
+                count += 1
+                out.append(_message(sample, mono, wall))
+            if count:
+                taken.clear()
+                taken.update((m.key, m.data) for m in out[-count:])
+        return out
+
+    def newest(self) -> list[SensorMessage]:
+        """Per source, the newest sample received, if :meth:`poll` has not taken it yet
+        (its copy then still waits in the FIFO), else nothing; receive times are those of
+        this call. Zenoh hands each sample to the ring and the FIFO in one dispatch, so
+        the ring never lags the FIFO by more than the samples the latest poll took."""
+        out: list[SensorMessage] = []
+        mono, wall = time.monotonic_ns(), time.time_ns()
+        for ring, taken in zip(self._rings, self._taken, strict=True):
+            sample = ring.try_recv()
+            if sample is not None:
+                message = _message(sample, mono, wall)
+                if (message.key, message.data) not in taken:
+                    out.append(message)
         return out
 
     def foreign(self, limit: int = 1024) -> list[tuple[str, int]]:
@@ -223,8 +245,18 @@ class Telemetry:
         self._routers = query_json(self._session, refusal_tap.ROUTER_KEY, ROUTER_QUERY_S)
         if (tap := refusal_tap.current()) is not None:
             tap.close()
-        for subscriber in self._subscribers:
+        for subscriber in (*self._subscribers, *self._rings):
             subscriber.undeclare()
         self._watcher.undeclare()
         self._queryable.undeclare()
         self._publisher.undeclare()
+
+
+def _message(sample, mono_ns: int, wall_ns: int) -> SensorMessage:
+    """A Zenoh sample as the intake takes it (a payload over the limit not copied)."""
+    payload = sample.payload
+    size = len(payload)
+    data = payload.to_bytes() if size <= MAX_PAYLOAD_BYTES else b""
+    att = sample.attachment
+    attachment = att.to_bytes() if att is not None else None
+    return SensorMessage(str(sample.key_expr), data, mono_ns, wall_ns, None, None, attachment, size)

@@ -25,6 +25,9 @@ class Bus:
         out, self.waiting = self.waiting, []
         return out
 
+    def newest(self) -> list[SensorMessage]:
+        return []  # a poll takes everything
+
     def serve(self) -> None:
         pass
 

@@ -39,6 +39,9 @@ class Bus:
         out, self.waiting = self.waiting, []
         return out
 
+    def newest(self) -> list[SensorMessage]:
+        return []  # a poll takes everything: nothing is left behind it
+
     def serve(self) -> None:
         pass
 

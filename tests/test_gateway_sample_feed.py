@@ -39,6 +39,9 @@ class Flood:
             )  # fmt: skip
         return out
 
+    def newest(self) -> list[SensorMessage]:
+        return []  # its samples are all alike: the one behind the flood changes nothing
+
 
 class SlowVerifier:
     """A signature check that takes 40 us (valter's HMAC check plus the gate's parse cost
@@ -167,7 +170,9 @@ def test_the_cutoffs_check_stops_after_one_slice_in_the_quiet_window() -> None:
     gw._loop, gw._stop = asyncio.new_event_loop(), asyncio.Event()
     try:
         batch = Flood().poll()  # built once: signing 64 samples takes milliseconds
-        gw.books.telemetry = type("Fifo", (), {"poll": staticmethod(lambda: list(batch))})
+        gw.books.telemetry = type(
+            "Fifo", (), {"poll": staticmethod(lambda: list(batch)), "newest": staticmethod(list)}
+        )
         gw.session.alter = object()  # type: ignore[assignment]  # ALTER runs
         gw.next_request.due_soon = lambda now_ns: True  # type: ignore[method-assign]
         gw.samples.cutoff()

@@ -1,0 +1,131 @@
+"""A backlog of samples, written from docs/gateway.md ("Sample choice"): while it is
+checked oldest first, each slice also checks the newest sample of each source ahead of it,
+so the requests are served fresh samples; every sample is still checked, counted and
+recorded once. Driven in-process like tests/test_gateway_sample_feed.py, with a fake
+Zenoh FIFO (and the ring of one beside it) holding 300 samples 100-400 ms old."""
+
+from __future__ import annotations
+
+import asyncio
+import time
+
+from gateway.config import build_config
+from gateway.loop import Gateway
+from gateway.telemetry import POLL_LIMIT, SensorMessage
+from tests.test_gateway_intake import KEY, _sample
+
+MAX_AGE_NS = 60_000_000  # the default max_age_ms
+
+
+def _message(seq: int, age_ms: float) -> SensorMessage:
+    data = _sample(seq, time.monotonic_ns() - int(age_ms * 1e6))
+    return SensorMessage(
+        KEY, data, time.monotonic_ns(), time.time_ns(), None, None, None, len(data)
+    )
+
+
+class Backlogged:
+    """Zenoh's FIFO on one source with a backlog, and the ring of one beside it (what
+    Telemetry.poll and Telemetry.newest return): ``arrive`` adds a fresh sample to both."""
+
+    def __init__(self, old: int) -> None:
+        self.fifo = [_message(k, 400.0 - k) for k in range(1, old + 1)]
+        self.ring: SensorMessage | None = self.fifo[-1]
+        self.seq = old
+        self.queries: dict = {}
+
+    def arrive(self) -> None:
+        self.seq += 1
+        self.ring = _message(self.seq, 0.0)
+        self.fifo.append(self.ring)
+
+    def poll(self) -> list[SensorMessage]:
+        out, self.fifo = self.fifo[:POLL_LIMIT], self.fifo[POLL_LIMIT:]
+        return out
+
+    def newest(self) -> list[SensorMessage]:
+        ring, self.ring = self.ring, None
+        return [ring] if ring is not None and ring in self.fifo else []
+
+    def serve(self) -> None:
+        pass
+
+    def refusals(self) -> dict:
+        return {}
+
+
+def test_a_backlog_serves_fresh_samples_and_loses_none(monkeypatch) -> None:
+    monkeypatch.setattr("gateway.sample_feed.SLICE_BUDGET_NS", 1)  # one check a slice
+    recorded: list[tuple[int, str]] = []
+    gw = Gateway(build_config({"port": "mem"}))
+    gw.intake.record = lambda message, verdict: recorded.append((message.data, verdict))
+    gw._loop, gw._stop = asyncio.new_event_loop(), asyncio.Event()
+    try:
+        gw.books.telemetry = bus = Backlogged(300)
+        gw.session.alter = object()  # type: ignore[assignment]  # ALTER runs
+        served = []
+        for _ in range(40):  # a 1 kHz probe, one slice of checks per new sample
+            bus.arrive()
+            gw.slack.add(gw.samples.drain)
+            gw.slack.run_one()
+            m = gw.intake.latest_valid(time.monotonic_ns(), MAX_AGE_NS)
+            served.append(None if m is None else m.seq)
+        assert None not in served, f"a request found no fresh sample: {served}"
+        assert served == sorted(served) and served[-1] == bus.seq  # the newest, each time
+        while gw.slack.pending or len(gw.intake) or bus.fifo:  # the backlog clears
+            gw.slack.add(gw.samples.drain)
+            gw.slack.run_one()
+        sent = bus.seq
+        assert gw.intake.gate.accepted == sent
+        assert len(recorded) == sent and len(set(recorded)) == sent  # each once
+        assert all(verdict == "accepted" for _, verdict in recorded)
+        assert gw.summary()["samples_checked_ahead"] >= 40
+    finally:
+        gw._loop.close()
+
+
+def test_telemetry_newest_is_the_newest_sample_a_poll_has_not_taken() -> None:
+    """gateway/telemetry.py, "Newest sample", on real Zenoh: with 100 samples waiting and a
+    poll taking 64, the newest is the 100th; once a poll has taken it, there is none."""
+    import zenoh
+
+    from gateway.telemetry import Telemetry
+    from valter.bus import GatewayStatus, free_port, loopback_config
+
+    port = free_port()
+    gateway_side = zenoh.open(loopback_config(port))
+    probe = zenoh.open(loopback_config(None, [port]))
+    status = GatewayStatus(
+        robot="puma", stamp_ns=0, state="idle", uptime_s=0.0, cycles=0, counters={}, message=""
+    )
+    telemetry = Telemetry(
+        gateway_side, "puma", ("ultrasound/ultrasound0",), lambda: status, time.monotonic(),
+        lambda seen: None,
+    )  # fmt: skip
+    publisher = probe.declare_publisher(KEY, congestion_control=zenoh.CongestionControl.BLOCK)
+    try:
+        time.sleep(0.5)  # the link
+        sent = [_sample(k) for k in range(1, 101)]
+        for data in sent:
+            publisher.put(data)
+        deadline = time.monotonic() + 10.0
+        taken = telemetry.poll(limit=64)
+        while len(taken) < 64 and time.monotonic() < deadline:
+            time.sleep(0.05)
+            taken += telemetry.poll(limit=64 - len(taken))
+        assert [m.data for m in taken] == sent[:64]
+        time.sleep(0.3)  # the rest has arrived
+        newest = telemetry.newest()
+        assert [m.data for m in newest] == [sent[-1]]
+        assert telemetry.newest() == []  # a ring of one, emptied by the call
+        rest = telemetry.poll()
+        assert [m.data for m in rest] == sent[64:]
+        publisher.put(extra := _sample(101))
+        time.sleep(0.3)
+        assert [m.data for m in telemetry.poll()] == [extra]
+        assert telemetry.newest() == []  # the poll took it: its copy is not waiting
+    finally:
+        publisher.undeclare()
+        telemetry.close()
+        probe.close()
+        gateway_side.close()
