@@ -39,7 +39,7 @@ from typing import Any, Protocol
 
 from gateway.correction import Measurement
 from gateway.safety import MAX_SAMPLE_BYTES, SampleGate
-from gateway.telemetry import POLL_LIMIT, SAMPLE_QUEUE, SensorMessage
+from gateway.telemetry import POLL_LIMIT, SAMPLE_QUEUE, Identity, SensorMessage, identity
 from gateway.throttle import TokenBucket
 from valter.protocol import CycleRequest
 
@@ -82,9 +82,9 @@ class SampleIntake:
         self._rejected_records = TokenBucket(REJECTED_RECORD_RATE, REJECTED_RECORD_BURST)
         #: rejected samples not recorded (the bounded sample left them out)
         self.unrecorded = 0
-        #: (key, data) of the samples checked ahead whose queued copy has not come yet
-        self._ahead: dict[tuple[str, bytes], None] = {}
-        #: samples checked ahead of a backlog
+        #: identities of the samples checked ahead whose queued copy has not come yet
+        self._ahead: dict[Identity, None] = {}
+        #: samples checked before older ones that were queued or in Zenoh's FIFO
         self.checked_ahead = 0
 
     def __len__(self) -> int:
@@ -140,7 +140,7 @@ class SampleIntake:
         inbox, ahead = self.inbox, self._ahead
         while inbox:
             message = inbox.popleft()
-            if ahead and ahead.pop((message.key, message.data), 0) is None:
+            if ahead and ahead.pop(identity(message), 0) is None:
                 continue
             self._check_and_record(message)
             if end is not None and time.monotonic_ns() > end:
@@ -151,13 +151,14 @@ class SampleIntake:
         """Check and record now, ahead of the backlog, the newest sample of each source:
         those of ``newest`` (still in Zenoh's FIFO: :meth:`gateway.telemetry.Telemetry.
         newest`), else the source's last one queued; each once."""
-        latest = {m.key: m for m in self.inbox}
-        latest.update((m.key, m) for m in newest)
+        # an oversized one cannot serve: it waits for its turn, and the one before it serves
+        latest = {m.key: m for m in self.inbox if m.size <= MAX_SAMPLE_BYTES}
+        latest.update((m.key, m) for m in newest if m.size <= MAX_SAMPLE_BYTES)
         ahead = self._ahead
         for message in latest.values():
-            ident = (message.key, message.data)
-            if message.size > MAX_SAMPLE_BYTES or ident in ahead:
-                continue  # an oversized one cannot serve; it waits for its turn
+            ident = identity(message)
+            if ident in ahead:
+                continue
             self._check_and_record(message)
             self.checked_ahead += 1
             ahead[ident] = None

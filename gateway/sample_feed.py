@@ -104,8 +104,9 @@ class SampleFeed:
         never run into the request."""
         self.poll()
         more = self.intake.drain(SLICE_BUDGET_NS)
-        if (bus := self.bus()) is not None:
-            self.intake.ahead(bus.newest())  # nothing to do without a backlog
+        # at most one check a source; lockstep serves each request its own cycle's sample
+        if self.next_request.wall_clock and (bus := self.bus()) is not None:
+            self.intake.ahead(bus.newest())
         return more and not self.next_request.due_soon(time.monotonic_ns())
 
     def tick(self, now_ns: int, at_once: bool) -> None:

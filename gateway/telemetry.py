@@ -59,6 +59,9 @@ from valter.bus import (
 SAMPLE_QUEUE = 4096
 #: samples taken from one source per poll (a 1 kHz probe brings 28 in a 28 ms cycle)
 POLL_LIMIT = 64
+#: identities of the samples polled, kept per source so that Telemetry.newest never gives
+#: one again (four polls' worth: the ring lags the FIFO by microseconds)
+TAKEN_KEPT = 4 * POLL_LIMIT
 #: foreign samples kept between two drains (the rest are dropped, oldest first)
 FOREIGN_QUEUE = 4096
 #: payloads larger than this are not copied out of Zenoh (bytes)
@@ -84,6 +87,17 @@ class SensorMessage(BusMessage):
 
     attachment: bytes | None = None
     size: int = 0
+
+
+#: what tells two received samples apart (:func:`identity`)
+Identity = tuple[str, bytes, bytes | None, int]
+
+
+def identity(message: SensorMessage) -> Identity:
+    """The key, payload, attachment and size of ``message``: the two copies of one sample
+    (its FIFO's and its ring's) are equal in all four; a copy with a forged attachment, or
+    an empty payload beside an oversized one (not copied), is another sample."""
+    return (message.key, message.data, message.attachment, message.size)
 
 
 class Telemetry:
@@ -122,8 +136,9 @@ class Telemetry:
             session.declare_subscriber(s.key_expr, zenoh.handlers.RingChannel(1))
             for s in self._subscribers
         ]
-        #: per source, the samples (key, data) the latest poll took
-        self._taken: list[set[tuple[str, bytes]]] = [set() for _ in self._subscribers]
+        #: per source, the identities (:func:`identity`) of the last :data:`TAKEN_KEPT`
+        #: samples polls took, oldest first
+        self._taken: list[dict[Identity, None]] = [{} for _ in self._subscribers]
         self._watcher = session.declare_subscriber(
             sensor_samples_selector(robot), zenoh.handlers.RingChannel(FOREIGN_QUEUE)
         )
@@ -147,24 +162,26 @@ class Telemetry:
             count = 0
             while count < limit and (sample := subscriber.try_recv()) is not None:
                 count += 1
-                out.append(_message(sample, mono, wall))
-            if count:
-                taken.clear()
-                taken.update((m.key, m.data) for m in out[-count:])
+                message = _message(sample, mono, wall)
+                out.append(message)
+                taken[identity(message)] = None
+            while len(taken) > TAKEN_KEPT:
+                del taken[next(iter(taken))]
         return out
 
     def newest(self) -> list[SensorMessage]:
         """Per source, the newest sample received, if :meth:`poll` has not taken it yet
         (its copy then still waits in the FIFO), else nothing; receive times are those of
-        this call. Zenoh hands each sample to the ring and the FIFO in one dispatch, so
-        the ring never lags the FIFO by more than the samples the latest poll took."""
+        this call. Zenoh hands each sample to the FIFO and to the ring one after the
+        other on its own thread, so the ring may lag what polls took: a sample among the
+        last :data:`TAKEN_KEPT` taken is not given again."""
         out: list[SensorMessage] = []
         mono, wall = time.monotonic_ns(), time.time_ns()
         for ring, taken in zip(self._rings, self._taken, strict=True):
             sample = ring.try_recv()
             if sample is not None:
                 message = _message(sample, mono, wall)
-                if (message.key, message.data) not in taken:
+                if identity(message) not in taken:
                     out.append(message)
         return out
 

@@ -129,3 +129,43 @@ def test_telemetry_newest_is_the_newest_sample_a_poll_has_not_taken() -> None:
         telemetry.close()
         probe.close()
         gateway_side.close()
+
+
+def test_a_forged_copy_checked_ahead_does_not_hide_the_genuine_sample() -> None:
+    """Two copies are one sample only when key, payload, attachment and size are equal
+    (docs/gateway.md): a copy of a genuine payload with a forged attachment, checked ahead
+    and refused, must not make the genuine one queued before it skip its check."""
+    from gateway.intake import SampleIntake
+    from gateway.safety import SampleGate
+    from tests.test_gateway_intake import Verdict
+
+    class Verifier:
+        def verify(self, key_expr, payload, attachment, now_ns) -> Verdict:
+            return Verdict(attachment == b"good", "" if attachment == b"good" else "bad_signature")
+
+    recorded: list[tuple[bytes | None, str]] = []
+    intake = SampleIntake(
+        SampleGate.from_config(build_config({"port": "mem"})),
+        Verifier(),
+        lambda message, verdict: recorded.append((message.attachment, verdict)),
+    )
+    data = _sample(1)
+    now, wall = time.monotonic_ns(), time.time_ns()
+    genuine = SensorMessage(KEY, data, now, wall, None, None, b"good", len(data))
+    forged = SensorMessage(KEY, data, now, wall, None, None, b"forged", len(data))
+    intake.take([genuine])
+    intake.ahead([forged])  # the newest in the ring: the forgery
+    assert intake.drain() is False
+    rejected = {k: n for k, n in intake.gate.rejected.items() if n}
+    assert intake.gate.accepted == 1 and rejected == {"bad_signature": 1}
+    assert sorted(recorded) == [(b"forged", "bad_signature"), (b"good", "accepted")]
+
+
+def test_the_signature_window_covers_what_may_wait_behind_a_sample_checked_ahead() -> None:
+    """The verifier tells seq numbers apart REPLAY_WINDOW below the highest accepted: more
+    than Zenoh's FIFO and the gateway's queue can hold behind a sample checked ahead."""
+    from gateway.sample_feed import REFILL_BELOW
+    from gateway.telemetry import SAMPLE_QUEUE
+    from valter.security.verify import REPLAY_WINDOW
+
+    assert REPLAY_WINDOW > SAMPLE_QUEUE + REFILL_BELOW + POLL_LIMIT

@@ -47,7 +47,7 @@ MAX_FUTURE_S = 0.5
 #: epochs remembered per key (publisher restarts within the age window)
 EPOCHS_REMEMBERED = 8
 #: sequence numbers below the highest accepted one that are still told apart
-REPLAY_WINDOW = 4096
+REPLAY_WINDOW = 8192
 _HEALTH = "/health"
 
 
