@@ -5,9 +5,10 @@ cycle's work, and the wake-up that hands the paced bytes to the port, come after
 vCPU taken from this process in either makes the request start late on the line while
 the start looked punctual. Here the first byte of what a cycle queued is followed to the
 port: its lateness is the time it was handed over less the time it could have been at the
-earliest, ``max(deadline, line free) + fault hold + one byte time`` (the line busy with
+earliest, ``max(line free, deadline + fault hold) + one byte time`` (the line busy with
 bytes queued before it, and a delay fault, hold it by design; a byte is handed over when
-its last bit would have crossed the line). Seconds on the monotonic clock.
+its last bit would have crossed the line, or dropped when a pty nobody reads is full).
+Seconds on the monotonic clock.
 """
 
 from __future__ import annotations
@@ -40,7 +41,9 @@ class RequestTiming:
         index, free = output.handed + output.pending, output.free_at()
         release = self.serial.send(data, now)
         if deadline is not None and release is not None:
-            self._marks.append((index, max(deadline, free) + (release - now) + output.byte_s))
+            # a hold runs from when the cycle queued it, and a held chunk still queued is
+            # part of ``free`` already: the two overlap, as in OutputLine.pump
+            self._marks.append((index, max(free, deadline + release - now) + output.byte_s))
         handed, marks = output.handed, self._marks
         if marks and handed > marks[0][0]:
             at = self.clock()

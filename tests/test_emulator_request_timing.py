@@ -1,6 +1,6 @@
 """emulator.request_timing, from its definition (docs/emulator.md, "Wall"): a cycle's
-output is late by the time its first byte reached the port less max(deadline, line free)
-+ a delay fault's hold + one byte time. Times are invented seconds; the serial side
+output is late by the time its first byte reached the port less max(line free, deadline +
+a delay fault's hold) + one byte time. Times are invented seconds; the serial side
 (faults, pacing) is the emulator's own, on a port that takes every byte."""
 
 from __future__ import annotations
@@ -92,6 +92,17 @@ def test_a_delay_fault_holds_the_request_by_design() -> None:
     run.at(0.0005, b"R" * 10, deadline=0.0)
     run.at(0.010 + BYTE_S + 0.0002)
     assert run.timing.lateness.max_s == pytest.approx(0.0007, abs=1e-9)
+
+
+def test_a_hold_that_ends_while_the_line_is_busy_adds_nothing() -> None:
+    # 100 bytes on the line until 52 ms; the cycle due at 28 ms queues at 29 ms, held 10 ms
+    # (to 39 ms): it can start only at 52 ms, and it is handed over 0.3 ms after that
+    run = Run(LineFaultRates(delay=1.0, delay_s=0.010))
+    run.serial.output.put(b"L" * 100, 0.0)
+    run.at(0.029, b"R" * 10, deadline=0.028)
+    free = 100 * BYTE_S
+    run.at(free + BYTE_S + 0.0003)
+    assert run.timing.lateness.max_s == pytest.approx(0.0003, abs=1e-9)
 
 
 def test_nothing_queued_is_not_a_cycle_and_a_dropped_queue_is_forgotten() -> None:
