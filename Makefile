@@ -6,6 +6,10 @@ STAMP  := $(VENV)/.installed
 ARGS   ?=
 # pytest-xdist workers for make test (2: this project's machines have two cores)
 WORKERS ?= 2
+# Python writes the bytecode of valter's own modules once and reuses it: with
+# PYTHONDONTWRITEBYTECODE set (some images set it), each of the hundreds of processes the
+# tests and the demo start compiled them from source again, about 0.5 s each
+unexport PYTHONDONTWRITEBYTECODE
 
 .PHONY: demo test lint format fuzz bench faults soak install clean
 
