@@ -47,6 +47,9 @@ def test_bad_input_is_refused(tmp_path) -> None:
     assert missing.returncode == 1 and "no such model file" in missing.stderr
     noise = valter("plan", "e2e", "x.stl", "--noise-mm", "-1", "--out", str(tmp_path / "o"))
     assert noise.returncode == 2 and "--noise-mm" in noise.stderr
+    for bad in ("0", "-16", "nan"):
+        index = valter("plan", "e2e", "x.stl", "--probe-index", bad, "--out", str(tmp_path / "o"))
+        assert index.returncode == 2 and f"--probe-index {bad}" in index.stderr, index.stderr
 
 
 def arc_mm(a_deg: float, b_deg: float, radius_mm: float = 40.0) -> float:

@@ -39,6 +39,7 @@ import math
 from pathlib import Path
 
 from valter.cli.plan_common import EXIT_OK, CliError, add_placement, floats, guarded
+from valter.cli.register import add_probe_index
 
 RUNS = ("neither", "registration", "both")
 
@@ -68,6 +69,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--noise-mm", type=float, default=0.02, help="probe range noise (0.02)")
     p.add_argument("--seed", type=int, default=1, help="probe noise seed (default 1)")
     p.add_argument("--max-std", type=float, default=0.05, help="as for valter register")
+    add_probe_index(p)
     p.add_argument("--rings", type=int, default=4, help="cylinder: rings scanned (default 4)")
     p.set_defaults(func=run)
 
@@ -84,6 +86,7 @@ def _run(args: argparse.Namespace) -> int:
 
     if not args.noise_mm > 0:
         raise ValueError(f"--noise-mm {args.noise_mm}; allowed: > 0 mm")
+    register.check_probe_index(args)
     register.check_out(args.out)
     out: Path = args.out
     (out / "register").mkdir(parents=True, exist_ok=True)

@@ -36,6 +36,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 from pathlib import Path
 from typing import Any
@@ -76,6 +77,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "--tilt", type=float, default=30.0,
         help="mesh part: the probe holder's lean, as for `valter plan mesh` (default 30)",
     )  # fmt: skip
+    add_probe_index(p)
     p.add_argument("--recording", type=Path, help="fit from this gateway recording; run nothing")
     sim = p.add_argument_group("the simulated real part (what the probe measures)")
     sim.add_argument(
@@ -100,6 +102,23 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="ALTON mode of moved.v2's scanning runs (default 3: cumulative WORLD)",
     )  # fmt: skip
     p.set_defaults(func=run)
+
+
+def add_probe_index(p: argparse.ArgumentParser) -> None:
+    """``--probe-index``: the mesh probing raster's pass spacing (mm)."""
+    from valter.planning.probing import MESH_INDEX_MM
+
+    p.add_argument(
+        "--probe-index", type=float, default=MESH_INDEX_MM, metavar="MM",
+        help=f"mesh part: the probing raster's pass spacing, mm (default {MESH_INDEX_MM:g}; "
+        "wider is quicker, with fewer points to fit)",
+    )  # fmt: skip
+
+
+def check_probe_index(args: argparse.Namespace) -> None:
+    """ValueError naming ``--probe-index`` unless it is a finite spacing over 0 mm."""
+    if not (math.isfinite(args.probe_index) and args.probe_index > 0):
+        raise ValueError(f"--probe-index {args.probe_index:g}; allowed: > 0 mm")
 
 
 def _nominal(args: argparse.Namespace):
@@ -130,7 +149,7 @@ def probing_path(part, args: argparse.Namespace):
     if args.part == "cylinder":
         return probing.cylinder_probing_path(part), None
     settings = RasterSettings(
-        index_mm=probing.MESH_INDEX_MM, step_mm=probing.MESH_STEP_MM, tilt_deg=args.tilt
+        index_mm=args.probe_index, step_mm=probing.MESH_STEP_MM, tilt_deg=args.tilt
     )
     plan = raster_path(part, Selection(args.cone_axis, args.cone), settings, name="PROBE")
     return plan.path, plan.selected
@@ -237,6 +256,7 @@ def _run(args: argparse.Namespace) -> int:
 
     if not args.noise_mm > 0:
         raise ValueError(f"--noise-mm {args.noise_mm}; allowed: > 0 mm (the fit's weights)")
+    check_probe_index(args)
     if args.alter_mode not in (0, 1, 2, 3):
         raise ValueError(f"--alter-mode {args.alter_mode}; allowed 0..3")
     plan = load_path(args.path) if args.path is not None else None
