@@ -38,12 +38,15 @@ class RequestTiming:
         cycle due then, whose first byte is followed (None: other output, e.g. a link
         timer's, or none: a hand-over of what is due; always None in lockstep)."""
         output = self.serial.output
-        index, free = output.handed + output.pending, output.free_at()
-        release = self.serial.send(data, now)
-        if deadline is not None and release is not None:
-            # a hold runs from when the cycle queued it, and a held chunk still queued is
-            # part of ``free`` already: the two overlap, as in OutputLine.pump
-            self._marks.append((index, max(free, deadline + release - now) + output.byte_s))
+        if deadline is None:  # most sends: a hand-over, no queue state to take
+            self.serial.send(data, now)
+        else:
+            index, free = output.handed + output.pending, output.free_at()
+            release = self.serial.send(data, now)
+            if release is not None:
+                # a hold runs from when the cycle queued it, and a held chunk still queued
+                # is part of ``free`` already: the two overlap, as in OutputLine.pump
+                self._marks.append((index, max(free, deadline + release - now) + output.byte_s))
         handed, marks = output.handed, self._marks
         if marks and handed > marks[0][0]:
             at = self.clock()
