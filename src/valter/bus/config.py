@@ -78,6 +78,22 @@ def loopback_config(
     return peer_config(listen, [loopback_endpoint(p) for p in connect_ports])
 
 
+def loads_json5(text: str):
+    """``json5.loads(text)``, by the json module when the text is plain JSON after its
+    leading ``//`` comment lines (JSON is a subset of JSON5: the same value), as every
+    config ``valter keys init`` writes is. json5's pure-Python parser took 0.14 s for one
+    of those 4 kB files, in every process that starts; the guard against deep nesting is
+    kept (json raises RecursionError too, which :func:`parse_text` reports)."""
+    lines = text.splitlines(keepends=True)
+    first = 0
+    while first < len(lines) and lines[first].lstrip().startswith("//"):
+        first += 1
+    try:
+        return json.loads("".join(lines[first:]))
+    except ValueError:
+        return json5.loads(text)
+
+
 def config_from_file(path: str | Path) -> zenoh.Config:
     """Load a Zenoh JSON5 config file; errors name the file and the problem."""
     import zenoh
@@ -85,7 +101,7 @@ def config_from_file(path: str | Path) -> zenoh.Config:
     path = Path(path)
     try:
         text = read_text_file(path)
-        parsed = parse_text(text, path, json5.loads, "JSON5")
+        parsed = parse_text(text, path, loads_json5, "JSON5")
     except ValueError as exc:
         raise ValueError(f"zenoh config {exc}") from None
     if not isinstance(parsed, dict):

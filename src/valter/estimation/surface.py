@@ -21,7 +21,7 @@ from abc import ABC, abstractmethod
 
 import numpy as np
 
-from valter.estimation.cylinder_fit import CylinderFit, CylinderModel, fit_cylinder
+from valter.estimation.cylinder_fit import CylinderFit, CylinderModel, fit_cylinder, load_solver
 from valter.workpiece import Cylinder, Workpiece
 
 ESTIMATORS = ("none", "cylinder")
@@ -131,6 +131,7 @@ class CylinderSurface(SurfaceEstimator):
         capacity: int = 200_000,
         dither: bool = False,
     ) -> None:
+        load_solver()
         self.model = CylinderModel(nominal)
         self.noise_mm, self.refit_every, self.fit_points = noise_mm, refit_every, fit_points
         self.ring_mm, self.window_mm, self.min_local = ring_mm, window_mm, min_local
