@@ -247,21 +247,3 @@ def test_without_holding_its_offset_the_search_is_undone_by_the_aim_law() -> Non
     """The reason for S9b's last term: a search that only adds its steps is taken back
     out by the aim law at its own rate and leaves most of the misalignment."""
     assert abs(_dithered_run(1, 1.0, 0.44, 0.0)) > 0.7
-
-
-def test_the_residuals_jacobian_is_their_derivative() -> None:
-    """The analytic Jacobian of eq. S3 agrees with central differences of the residuals,
-    on a tilted nominal and at a misplacement with every parameter non-zero."""
-    tilted = Cylinder((500.0, 150.0, 200.0), (0.3, 0.1, 1.0), 40.0, 200.0)
-    model = CylinderModel(tilted)
-    points = np.random.default_rng(3).normal(0.0, 60.0, (40, 3)) + np.array([500.0, 150.0, 300.0])
-    x = np.array([1.0, -0.5, 0.02, -0.03, 0.3])
-    step = 1e-6
-    numeric = np.column_stack(
-        [
-            (model.residuals(x + step * e, points) - model.residuals(x - step * e, points))
-            / (2 * step)
-            for e in np.eye(5)
-        ]
-    )
-    assert np.allclose(model.jacobian(x, points), numeric, rtol=1e-6, atol=1e-6)

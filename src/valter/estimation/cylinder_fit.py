@@ -77,22 +77,6 @@ class CylinderModel:
         radial = w - np.outer(w @ a, a)
         return np.sqrt(np.einsum("ij,ij->i", radial, radial)) - r
 
-    def jacobian(self, x: np.ndarray, points: np.ndarray) -> np.ndarray:
-        """The derivative (N x 5) of eq. S3's residuals by x, analytically: with n the unit
-        radial direction of a point, w its offset from the axis point c and A the unnormalised
-        axis, d res / d c = -n, d res / d A = -(w . a) n (I - a a^T) / |A| and d res / d r = -1
-        (n is normal to a, so the projection drops out of the first two)."""
-        a_raw = self.a0 + x[2] * self.e1 + x[3] * self.e2
-        size = np.linalg.norm(a_raw)
-        c, a, _ = self.axis(x)
-        w = points - c
-        along = w @ a
-        radial = w - np.outer(along, a)
-        n = radial / np.maximum(np.linalg.norm(radial, axis=1), 1e-12)[:, None]
-        n1, n2 = n @ self.e1, n @ self.e2
-        tilt = -along / size
-        return np.column_stack([-n1, -n2, tilt * n1, tilt * n2, -np.ones(len(points))])
-
     def cylinder(self, x: np.ndarray) -> Cylinder:
         """The fitted cylinder (flaws and material of the nominal one)."""
         c, a, r = self.axis(x)
@@ -118,16 +102,12 @@ def fit_cylinder(
     from scipy.optimize import least_squares  # see load_solver
 
     points = np.asarray(points_mm, dtype=float).reshape(-1, 3)
-    prior = np.diag(1.0 / PRIOR_SIGMA)
 
     def objective(x: np.ndarray) -> np.ndarray:
         return np.concatenate([model.residuals(x, points) / noise_mm, x / PRIOR_SIGMA])
 
-    def jacobian(x: np.ndarray) -> np.ndarray:
-        return np.vstack([model.jacobian(x, points) / noise_mm, prior])
-
     start = np.zeros(5) if x0 is None else np.asarray(x0, dtype=float)
-    result = least_squares(objective, start, jac=jacobian, method="lm", x_scale=PRIOR_SIGMA / 100.0)
+    result = least_squares(objective, start, method="lm", x_scale=PRIOR_SIGMA / 100.0)
     residuals = model.residuals(result.x, points)
     dof = max(1, len(points) - 5)
     variance = max(float(residuals @ residuals) / dof, 1e-12) / noise_mm**2
