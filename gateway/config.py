@@ -16,6 +16,7 @@ import json
 import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass
+from functools import cached_property
 from pathlib import Path
 from typing import Any
 
@@ -35,8 +36,10 @@ class GatewayConfig(BusOptions, LimitOptions, CorrectionOptions, LineOptions, Re
 
     SCHEMA = "gateway config"
 
-    def nominal_workpiece(self):
-        """The nominal :mod:`valter.workpiece` shape of ``workpiece``, or None."""
+    @cached_property
+    def nominal(self):
+        """The nominal :mod:`valter.workpiece` shape of ``workpiece``, or None: loaded once
+        (every ALTER session's corrector asks for it; a mesh took tens of ms to load)."""
         from valter.sensors.ultrasound import load_workpiece
 
         return load_workpiece(self.workpiece) if self.workpiece else None
@@ -45,7 +48,7 @@ class GatewayConfig(BusOptions, LimitOptions, CorrectionOptions, LineOptions, Re
         from valter.workpiece import Cylinder
 
         try:
-            nominal = self.nominal_workpiece()
+            nominal = self.nominal
         except ValueError as exc:
             raise SchemaError(self.SCHEMA, "workpiece", self.workpiece[:80], str(exc)) from None
         if self.estimator == "cylinder" and not isinstance(nominal, Cylinder):

@@ -166,7 +166,7 @@ class Corrector:
         # the PV law's loop gain per cycle, K' T = K T / (1 + K T / 2) (Tustin)
         kt = config.gain * self.period_s
         estimator = estimator or make_estimator(
-            config.estimator, config.nominal_workpiece(), config.estimator_noise_mm
+            config.estimator, config.nominal, config.estimator_noise_mm
         )
         lin = self.lin
         self.surface = SurfaceTerms(
