@@ -38,8 +38,9 @@ from dataclasses import dataclass
 from typing import Any, Protocol
 
 from gateway.correction import Measurement
+from gateway.recent import RecentSet
 from gateway.safety import MAX_SAMPLE_BYTES, SampleGate
-from gateway.telemetry import POLL_LIMIT, SAMPLE_QUEUE, Identity, SensorMessage, identity
+from gateway.telemetry import POLL_LIMIT, SAMPLE_QUEUE, SensorMessage, identity
 from gateway.throttle import TokenBucket
 from valter.protocol import CycleRequest
 
@@ -83,7 +84,7 @@ class SampleIntake:
         #: rejected samples not recorded (the bounded sample left them out)
         self.unrecorded = 0
         #: identities of the samples checked ahead whose queued copy has not come yet
-        self._ahead: dict[Identity, None] = {}
+        self._ahead = RecentSet(AHEAD_KEPT * max(1, len(gate.sources)))
         #: samples checked before older ones that were queued or in Zenoh's FIFO
         self.checked_ahead = 0
 
@@ -140,7 +141,7 @@ class SampleIntake:
         inbox, ahead = self.inbox, self._ahead
         while inbox:
             message = inbox.popleft()
-            if ahead and ahead.pop(identity(message), 0) is None:
+            if ahead and ahead.discard(identity(message)):
                 continue
             self._check_and_record(message)
             if end is not None and time.monotonic_ns() > end:
@@ -152,7 +153,13 @@ class SampleIntake:
         those of ``newest`` (still in Zenoh's FIFO: :meth:`gateway.telemetry.Telemetry.
         newest`), else the source's last one queued; each once."""
         # an oversized one cannot serve: it waits for its turn, and the one before it serves
-        latest = {m.key: m for m in self.inbox if m.size <= MAX_SAMPLE_BYTES}
+        latest: dict[str, SensorMessage] = {}
+        sources = len(self.gate.sources)
+        for m in reversed(self.inbox):  # newest first, until each source has one
+            if m.size <= MAX_SAMPLE_BYTES and m.key not in latest:
+                latest[m.key] = m
+                if len(latest) == sources:
+                    break
         latest.update((m.key, m) for m in newest if m.size <= MAX_SAMPLE_BYTES)
         ahead = self._ahead
         for message in latest.values():
@@ -161,9 +168,7 @@ class SampleIntake:
                 continue
             self._check_and_record(message)
             self.checked_ahead += 1
-            ahead[ident] = None
-            if len(ahead) > AHEAD_KEPT * max(1, len(self.gate.sources)):
-                del ahead[next(iter(ahead))]
+            ahead.add(ident)
 
     def _check_and_record(self, message: SensorMessage) -> None:
         verdict = self.gate.verdict(self.check(message))

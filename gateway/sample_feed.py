@@ -90,10 +90,12 @@ class SampleFeed:
             self._tick.cancel()
             self.next_tick(period_s, self._tick_work)
 
-    def poll(self) -> None:
-        """Queue what the source received since the last poll (nothing checked), unless
-        :data:`REFILL_BELOW` samples or more already wait."""
-        bus = self.bus()
+    def poll(self, bus: SampleSource | None = None) -> None:
+        """Queue what the source (``bus``, default the current one) received since the
+        last poll (nothing checked), unless :data:`REFILL_BELOW` samples or more already
+        wait."""
+        if bus is None:
+            bus = self.bus()
         if bus is not None and len(self.intake) < REFILL_BELOW:
             self.intake.take(bus.poll())
 
@@ -102,10 +104,11 @@ class SampleFeed:
         ahead of what is left; True while more is left, except in the next request's quiet
         window: the rest then waits for the reply (which queues this again), so the checks
         never run into the request."""
-        self.poll()
+        bus = self.bus()
+        self.poll(bus)
         more = self.intake.drain(SLICE_BUDGET_NS)
         # at most one check a source; lockstep serves each request its own cycle's sample
-        if self.next_request.wall_clock and (bus := self.bus()) is not None:
+        if bus is not None and self.next_request.wall_clock:
             self.intake.ahead(bus.newest())
         return more and not self.next_request.due_soon(time.monotonic_ns())
 

@@ -40,6 +40,7 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass
 
+from gateway.recent import RecentSet
 from gateway.safety import MAX_SAMPLE_BYTES
 from gateway.throttle import TokenBucket
 from valter.bus import (
@@ -138,7 +139,7 @@ class Telemetry:
         ]
         #: per source, the identities (:func:`identity`) of the last :data:`TAKEN_KEPT`
         #: samples polls took, oldest first
-        self._taken: list[dict[Identity, None]] = [{} for _ in self._subscribers]
+        self._taken = [RecentSet(TAKEN_KEPT) for _ in self._subscribers]
         self._watcher = session.declare_subscriber(
             sensor_samples_selector(robot), zenoh.handlers.RingChannel(FOREIGN_QUEUE)
         )
@@ -164,9 +165,7 @@ class Telemetry:
                 count += 1
                 message = _message(sample, mono, wall)
                 out.append(message)
-                taken[identity(message)] = None
-            while len(taken) > TAKEN_KEPT:
-                del taken[next(iter(taken))]
+                taken.add(identity(message))
         return out
 
     def newest(self) -> list[SensorMessage]:

@@ -49,7 +49,8 @@ def test_bad_input_is_refused(tmp_path) -> None:
     assert noise.returncode == 2 and "--noise-mm" in noise.stderr
     for bad in ("0", "-16", "nan"):
         index = valter("plan", "e2e", "x.stl", "--probe-index", bad, "--out", str(tmp_path / "o"))
-        assert index.returncode == 2 and f"--probe-index {bad}" in index.stderr, index.stderr
+        assert index.returncode == 2 and "--probe-index" in index.stderr, index.stderr
+        assert f"'{bad}'" in index.stderr and "allowed" in index.stderr, index.stderr
 
 
 def arc_mm(a_deg: float, b_deg: float, radius_mm: float = 40.0) -> float:

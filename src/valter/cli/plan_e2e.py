@@ -86,7 +86,6 @@ def _run(args: argparse.Namespace) -> int:
 
     if not args.noise_mm > 0:
         raise ValueError(f"--noise-mm {args.noise_mm}; allowed: > 0 mm")
-    register.check_probe_index(args)
     register.check_out(args.out)
     out: Path = args.out
     (out / "register").mkdir(parents=True, exist_ok=True)

@@ -36,12 +36,11 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import sys
 from pathlib import Path
 from typing import Any
 
-from valter.argv import check_out_folder
+from valter.argv import add_field, check_out_folder
 from valter.cli.plan_common import (
     EXIT_OK,
     EXIT_PROBLEM,
@@ -52,6 +51,7 @@ from valter.cli.plan_common import (
     load_path,
 )
 from valter.entry import report_of_done_work
+from valter.schema import Float
 
 PROG = "valter register"
 DEFAULT_OUT = Path("register-out")
@@ -104,21 +104,20 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run)
 
 
+#: the probing raster's pass spacing: under a millimetre the raster of a 200 mm part has
+#: hundreds of passes
+PROBE_INDEX = Float(1.0, 1000.0, "mm")
+
+
 def add_probe_index(p: argparse.ArgumentParser) -> None:
     """``--probe-index``: the mesh probing raster's pass spacing (mm)."""
     from valter.planning.probing import MESH_INDEX_MM
 
-    p.add_argument(
-        "--probe-index", type=float, default=MESH_INDEX_MM, metavar="MM",
-        help=f"mesh part: the probing raster's pass spacing, mm (default {MESH_INDEX_MM:g}; "
-        "wider is quicker, with fewer points to fit)",
+    add_field(
+        p, "--probe-index", PROBE_INDEX,
+        "mesh part: the probing raster's pass spacing (wider is quicker, with fewer points "
+        "to fit)", default=MESH_INDEX_MM, metavar="MM",
     )  # fmt: skip
-
-
-def check_probe_index(args: argparse.Namespace) -> None:
-    """ValueError naming ``--probe-index`` unless it is a finite spacing over 0 mm."""
-    if not (math.isfinite(args.probe_index) and args.probe_index > 0):
-        raise ValueError(f"--probe-index {args.probe_index:g}; allowed: > 0 mm")
 
 
 def _nominal(args: argparse.Namespace):
@@ -256,7 +255,6 @@ def _run(args: argparse.Namespace) -> int:
 
     if not args.noise_mm > 0:
         raise ValueError(f"--noise-mm {args.noise_mm}; allowed: > 0 mm (the fit's weights)")
-    check_probe_index(args)
     if args.alter_mode not in (0, 1, 2, 3):
         raise ValueError(f"--alter-mode {args.alter_mode}; allowed 0..3")
     plan = load_path(args.path) if args.path is not None else None
