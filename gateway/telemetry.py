@@ -152,34 +152,32 @@ class Telemetry:
         self.queries = {"answered": 0, "refused": 0, "wildcard": 0, "rate_limited": 0}
 
     def poll(self, limit: int = POLL_LIMIT) -> list[SensorMessage]:
-        """The samples received since the last call, oldest first, undecoded (their
-        receive times are those of this call), at most ``limit`` per source: with the
+        """The samples received since the last call, oldest first, undecoded (each stamped
+        with the receive times of when it was taken), at most ``limit`` per source: with the
         caller polling only while its queue is short (gateway.sample_feed), a flood stays
         in Zenoh's FIFO (whose back-pressure then applies) instead of costing the loop
         milliseconds of copying."""
         out: list[SensorMessage] = []
-        mono, wall = time.monotonic_ns(), time.time_ns()
         for subscriber, taken in zip(self._subscribers, self._taken, strict=True):
             count = 0
             while count < limit and (sample := subscriber.try_recv()) is not None:
                 count += 1
-                message = _message(sample, mono, wall)
+                message = _message(sample)
                 out.append(message)
                 taken.add(identity(message))
         return out
 
     def newest(self) -> list[SensorMessage]:
         """Per source, the newest sample received, if :meth:`poll` has not taken it yet
-        (its copy then still waits in the FIFO), else nothing; receive times are those of
-        this call. Zenoh hands each sample to the FIFO and to the ring one after the
-        other on its own thread, so the ring may lag what polls took: a sample among the
-        last :data:`TAKEN_KEPT` taken is not given again."""
+        (its copy then still waits in the FIFO), else nothing; stamped when taken. Zenoh
+        hands each sample to the FIFO and to the ring one after the other on its own
+        thread, so the ring may lag what polls took: a sample among the last
+        :data:`TAKEN_KEPT` taken is not given again."""
         out: list[SensorMessage] = []
-        mono, wall = time.monotonic_ns(), time.time_ns()
         for ring, taken in zip(self._rings, self._taken, strict=True):
             sample = ring.try_recv()
             if sample is not None:
-                message = _message(sample, mono, wall)
+                message = _message(sample)
                 if identity(message) not in taken:
                     out.append(message)
         return out
@@ -268,8 +266,12 @@ class Telemetry:
         self._publisher.undeclare()
 
 
-def _message(sample, mono_ns: int, wall_ns: int) -> SensorMessage:
-    """A Zenoh sample as the intake takes it (a payload over the limit not copied)."""
+def _message(sample) -> SensorMessage:
+    """A Zenoh sample as the intake takes it (a payload over the limit not copied), with
+    the receive times of now: a stamp taken once before a poll's loop is older than a
+    sample that came during it, and a vCPU taken away for 6.4 ms there made the sample
+    of one lockstep cycle look that far ahead of the receiver, refused as ``future``."""
+    mono_ns, wall_ns = time.monotonic_ns(), time.time_ns()
     payload = sample.payload
     size = len(payload)
     data = payload.to_bytes() if size <= MAX_PAYLOAD_BYTES else b""

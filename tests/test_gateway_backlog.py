@@ -169,3 +169,61 @@ def test_the_signature_window_covers_what_may_wait_behind_a_sample_checked_ahead
     from valter.security.verify import REPLAY_WINDOW
 
     assert REPLAY_WINDOW > SAMPLE_QUEUE + REFILL_BELOW + POLL_LIMIT
+
+
+def test_a_sample_that_comes_during_a_poll_is_stamped_when_it_is_taken() -> None:
+    """docs/gateway.md: a sample whose ``mono_ns`` is more than 5 ms ahead of the
+    receiver's clock when it arrived is refused as ``future``. A sample published while
+    a poll is under way (here: the poll is held up 20 ms in the first source's FIFO, as a
+    vCPU taken away would) arrived after the poll began: its receive time is not earlier
+    than its own ``mono_ns``."""
+    import zenoh
+
+    from gateway.telemetry import Telemetry
+    from valter.bus import GatewayStatus, free_port, loopback_config
+
+    port = free_port()
+    gateway_side = zenoh.open(loopback_config(port))
+    probe = zenoh.open(loopback_config(None, [port]))
+    status = GatewayStatus(
+        robot="puma", stamp_ns=0, state="idle", uptime_s=0.0, cycles=0, counters={}, message=""
+    )
+    telemetry = Telemetry(
+        gateway_side, "puma", ("ultrasound/ultrasound0",), lambda: status, time.monotonic(),
+        lambda seen: None,
+    )  # fmt: skip
+    publisher = probe.declare_publisher(KEY, congestion_control=zenoh.CongestionControl.BLOCK)
+    sent: list[int] = []
+
+    class HeldUp:
+        """The first source's FIFO, which publishes a sample stamped now 20 ms into the
+        poll and gives it once it is there."""
+
+        def __init__(self, fifo) -> None:
+            self.fifo, self.done = fifo, False
+
+        def try_recv(self):
+            if self.done:
+                return self.fifo.try_recv()
+            self.done = True
+            time.sleep(0.02)
+            sent.append(time.monotonic_ns())
+            publisher.put(_sample(1, mono_ns=sent[0]))
+            deadline = time.monotonic() + 5.0
+            while (sample := self.fifo.try_recv()) is None and time.monotonic() < deadline:
+                time.sleep(0.001)
+            return sample
+
+    fifo = telemetry._subscribers[0]
+    try:
+        time.sleep(0.5)  # the link
+        telemetry._subscribers[0] = HeldUp(fifo)
+        taken = telemetry.poll()
+        assert len(taken) == 1
+        assert taken[0].received_mono_ns >= sent[0]
+    finally:
+        telemetry._subscribers[0] = fifo
+        publisher.undeclare()
+        telemetry.close()
+        probe.close()
+        gateway_side.close()
