@@ -9,6 +9,8 @@ from __future__ import annotations
 import asyncio
 import time
 
+import pytest
+
 from gateway.config import build_config
 from gateway.loop import Gateway
 from gateway.telemetry import POLL_LIMIT, SensorMessage
@@ -84,9 +86,10 @@ def test_a_backlog_serves_fresh_samples_and_loses_none(monkeypatch) -> None:
         gw._loop.close()
 
 
-def test_telemetry_newest_is_the_newest_sample_a_poll_has_not_taken() -> None:
-    """gateway/telemetry.py, "Newest sample", on real Zenoh: with 100 samples waiting and a
-    poll taking 64, the newest is the 100th; once a poll has taken it, there is none."""
+@pytest.fixture
+def bus():
+    """A gateway's Telemetry on real Zenoh (loopback, one source) and a probe's publisher
+    on its sample key, linked; closed after the test."""
     import zenoh
 
     from gateway.telemetry import Telemetry
@@ -103,32 +106,37 @@ def test_telemetry_newest_is_the_newest_sample_a_poll_has_not_taken() -> None:
         lambda seen: None,
     )  # fmt: skip
     publisher = probe.declare_publisher(KEY, congestion_control=zenoh.CongestionControl.BLOCK)
-    try:
-        time.sleep(0.5)  # the link
-        sent = [_sample(k) for k in range(1, 101)]
-        for data in sent:
-            publisher.put(data)
-        deadline = time.monotonic() + 10.0
-        taken = telemetry.poll(limit=64)
-        while len(taken) < 64 and time.monotonic() < deadline:
-            time.sleep(0.05)
-            taken += telemetry.poll(limit=64 - len(taken))
-        assert [m.data for m in taken] == sent[:64]
-        time.sleep(0.3)  # the rest has arrived
-        newest = telemetry.newest()
-        assert [m.data for m in newest] == [sent[-1]]
-        assert telemetry.newest() == []  # a ring of one, emptied by the call
-        rest = telemetry.poll()
-        assert [m.data for m in rest] == sent[64:]
-        publisher.put(extra := _sample(101))
-        time.sleep(0.3)
-        assert [m.data for m in telemetry.poll()] == [extra]
-        assert telemetry.newest() == []  # the poll took it: its copy is not waiting
-    finally:
-        publisher.undeclare()
-        telemetry.close()
-        probe.close()
-        gateway_side.close()
+    time.sleep(0.5)  # the link
+    yield telemetry, publisher
+    publisher.undeclare()
+    telemetry.close()
+    probe.close()
+    gateway_side.close()
+
+
+def test_telemetry_newest_is_the_newest_sample_a_poll_has_not_taken(bus) -> None:
+    """gateway/telemetry.py, "Newest sample", on real Zenoh: with 100 samples waiting and a
+    poll taking 64, the newest is the 100th; once a poll has taken it, there is none."""
+    telemetry, publisher = bus
+    sent = [_sample(k) for k in range(1, 101)]
+    for data in sent:
+        publisher.put(data)
+    deadline = time.monotonic() + 10.0
+    taken = telemetry.poll(limit=64)
+    while len(taken) < 64 and time.monotonic() < deadline:
+        time.sleep(0.05)
+        taken += telemetry.poll(limit=64 - len(taken))
+    assert [m.data for m in taken] == sent[:64]
+    time.sleep(0.3)  # the rest has arrived
+    newest = telemetry.newest()
+    assert [m.data for m in newest] == [sent[-1]]
+    assert telemetry.newest() == []  # a ring of one, emptied by the call
+    rest = telemetry.poll()
+    assert [m.data for m in rest] == sent[64:]
+    publisher.put(extra := _sample(101))
+    time.sleep(0.3)
+    assert [m.data for m in telemetry.poll()] == [extra]
+    assert telemetry.newest() == []  # the poll took it: its copy is not waiting
 
 
 def test_a_forged_copy_checked_ahead_does_not_hide_the_genuine_sample() -> None:
@@ -171,28 +179,13 @@ def test_the_signature_window_covers_what_may_wait_behind_a_sample_checked_ahead
     assert REPLAY_WINDOW > SAMPLE_QUEUE + REFILL_BELOW + POLL_LIMIT
 
 
-def test_a_sample_that_comes_during_a_poll_is_stamped_when_it_is_taken() -> None:
+def test_a_sample_that_comes_during_a_poll_is_stamped_when_it_is_taken(bus) -> None:
     """docs/gateway.md: a sample whose ``mono_ns`` is more than 5 ms ahead of the
     receiver's clock when it arrived is refused as ``future``. A sample published while
     a poll is under way (here: the poll is held up 20 ms in the first source's FIFO, as a
     vCPU taken away would) arrived after the poll began: its receive time is not earlier
     than its own ``mono_ns``."""
-    import zenoh
-
-    from gateway.telemetry import Telemetry
-    from valter.bus import GatewayStatus, free_port, loopback_config
-
-    port = free_port()
-    gateway_side = zenoh.open(loopback_config(port))
-    probe = zenoh.open(loopback_config(None, [port]))
-    status = GatewayStatus(
-        robot="puma", stamp_ns=0, state="idle", uptime_s=0.0, cycles=0, counters={}, message=""
-    )
-    telemetry = Telemetry(
-        gateway_side, "puma", ("ultrasound/ultrasound0",), lambda: status, time.monotonic(),
-        lambda seen: None,
-    )  # fmt: skip
-    publisher = probe.declare_publisher(KEY, congestion_control=zenoh.CongestionControl.BLOCK)
+    telemetry, publisher = bus
     sent: list[int] = []
 
     class HeldUp:
@@ -215,15 +208,10 @@ def test_a_sample_that_comes_during_a_poll_is_stamped_when_it_is_taken() -> None
             return sample
 
     fifo = telemetry._subscribers[0]
+    telemetry._subscribers[0] = HeldUp(fifo)
     try:
-        time.sleep(0.5)  # the link
-        telemetry._subscribers[0] = HeldUp(fifo)
         taken = telemetry.poll()
-        assert len(taken) == 1
-        assert taken[0].received_mono_ns >= sent[0]
     finally:
         telemetry._subscribers[0] = fifo
-        publisher.undeclare()
-        telemetry.close()
-        probe.close()
-        gateway_side.close()
+    assert len(taken) == 1
+    assert taken[0].received_mono_ns >= sent[0]
