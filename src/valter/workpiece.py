@@ -48,7 +48,9 @@ def _vec3(name: str, value: Sequence[float] | np.ndarray) -> np.ndarray:
         v = np.asarray(value, dtype=float)
     except (TypeError, ValueError):  # an object, a string: not numbers
         v = np.full(0, math.nan)
-    if v.shape != (3,) or not np.all(np.isfinite(v)):
+    # math.isfinite over the three floats: np.all(np.isfinite(v)) costs 9 us, and the
+    # surface estimate intersects rays several times a cycle
+    if v.shape != (3,) or not all(map(math.isfinite, v.tolist())):
         raise ValueError(f"{name} is {value!r}; allowed: three finite numbers")
     return v
 
