@@ -60,6 +60,7 @@ def test_report_summary_and_plots(recording, tmp_path):
     s = json.loads(run.stdout)
     assert s["cycles"] == 60
     assert set(s["misses_by_class"]) == {"gateway", "controller", "host_stall"}
+    assert s["gateway_misses"] == sum(s["misses_by_class"].values())
     assert 0 < s["latency_p50_ms"] <= s["latency_p99_ms"] <= s["latency_max_ms"]
     assert 0.8 <= s["standoff_max_mm"] <= 1.0 + 1e-9  # the first samples may miss a cycle
     assert s["corrections"]["dx"]["change_max"] > 0
@@ -70,6 +71,59 @@ def test_report_summary_and_plots(recording, tmp_path):
         capture_output=True, text=True, timeout=120,
     )  # fmt: skip
     assert text.returncode == 0 and "latency (ms)" in text.stdout and "p99.9" in text.stdout
+
+
+def test_misses_are_the_controllers_count_from_the_recorded_summary(recording, tmp_path):
+    """docs/gateway.md, ``valter report``: ``misses`` and ``misses_seen_by_controller`` are
+    the controller's count, from the recording's ``/gateway/summary``; a recording without
+    its summary (as SIGKILL leaves one) has none to give: null, and the text says so."""
+    from valter.recording import read_recording
+
+    ended = [m.data for m in read_recording(recording).messages if m.topic == "/gateway/summary"]
+    s = json.loads(_report(recording, "--json").stdout)
+    assert s["misses"] == ended[-1]["misses"]
+    assert s["misses_seen_by_controller"] == ended[-1]["misses_seen_by_controller"]
+    cut = tmp_path / "cut.mcap"  # as SIGKILL leaves one: everything but the summary
+    _copy_without(recording, cut, "/gateway/summary")
+    cut_run = _report(cut, "--json")
+    assert cut_run.returncode == 0, cut_run.stderr
+    assert json.loads(cut_run.stdout)["misses"] is None
+    assert "not known" in _report(cut).stdout
+
+
+def _copy_without(source, target, topic: str) -> None:
+    """``source``'s messages but ``topic``'s into a new MCAP file ``target``."""
+    from mcap.reader import make_reader
+    from mcap.writer import Writer
+
+    with open(source, "rb") as f, open(target, "wb") as out:
+        writer = Writer(out)
+        writer.start()
+        schemas: dict[int, int] = {}
+        channels: dict[int, int] = {}
+        for schema, channel, message in make_reader(f).iter_messages():
+            if channel.topic == topic:
+                continue
+            if schema is not None and schema.id not in schemas:
+                schemas[schema.id] = writer.register_schema(
+                    schema.name, schema.encoding, schema.data
+                )
+            if channel.id not in channels:
+                channels[channel.id] = writer.register_channel(
+                    channel.topic, channel.message_encoding,
+                    schemas.get(schema.id, 0) if schema else 0,
+                )  # fmt: skip
+            writer.add_message(
+                channels[channel.id], message.log_time, message.data, message.publish_time
+            )
+        writer.finish()
+
+
+def _report(path, *flags: str) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(
+        [sys.executable, "-m", "valter.cli", "report", str(path), *flags],
+        capture_output=True, text=True, timeout=120,
+    )  # fmt: skip
 
 
 def test_report_refuses_what_is_not_a_recording(tmp_path):

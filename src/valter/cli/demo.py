@@ -217,6 +217,7 @@ def _run(args: argparse.Namespace) -> int:
         "standoff_rms_mm_without_alter": without["standoff_rms_mm"] if without else None,
         "standoff_max_mm_without_alter": without["standoff_max_mm"] if without else None,
         "standoff_rms_mm_with_alter_after_1s": with_alter.get("standoff_rms_mm_settled"),
+        "gateway_misses": with_alter.get("gateway_misses"),  # its own deadline: a diagnostic
         "misses_by_class": with_alter.get("misses_by_class"),
         "samples_accepted": with_alter.get("samples_accepted"),
         "samples_rejected": with_alter.get("samples_rejected"),

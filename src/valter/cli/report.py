@@ -1,9 +1,12 @@
 """``valter report RUN.mcap [--out DIR] [--json]``: summary and plots of a gateway recording.
 
 Reads the MCAP with :mod:`valter.recording` only (a recording cut short by a crash reads
-up to its last complete chunk). The summary: cycles, misses by class, reply latency
-p50/p99/p99.9/max (ms), correction statistics (per axis, mm and degrees, in the ALTER
-frame), standoff error RMS/max (mm, all cycles and after the first second of ALTER).
+up to its last complete chunk). The summary: cycles; misses as the controller counted them
+(the gateway's ``/gateway/summary`` in the file; None in a recording cut short, which has
+none) and, as a diagnostic beside them, the cycles the gateway's own deadline judged late,
+by class; the gateway's reply latency (request read to reply written) p50/p99/p99.9/max
+(ms); correction statistics (per axis, mm and degrees, in the ALTER frame); standoff error
+RMS/max (mm, all cycles and after the first second of ALTER).
 With ``--out`` it writes ``latency_histogram.png`` and ``standoff_and_corrections.png``.
 
 Exit codes: 0 report written, 1 the file holds no gateway cycles or is damaged (a chunk
@@ -60,8 +63,11 @@ def summarise(path: Path) -> tuple[dict[str, Any], dict[str, list]]:
     """The summary of ``path`` and the series the plots need."""
     from valter.recording import read_recording
 
-    rec = read_recording(path, topics=["/gateway/cycle", "/gateway/correction", "/alter/start"])
+    rec = read_recording(
+        path, topics=["/gateway/cycle", "/gateway/correction", "/alter/start", "/gateway/summary"]
+    )
     cycles = [m for m in rec.messages if m.topic == "/gateway/cycle"]
+    ended = [m.data for m in rec.messages if m.topic == "/gateway/summary"]
     corrections = [m for m in rec.messages if m.topic == "/gateway/correction"]
     latencies = sorted(m.data["latency_ms"] for m in cycles)
     misses = dict.fromkeys(MISS_CLASSES, 0)
@@ -101,7 +107,10 @@ def summarise(path: Path) -> tuple[dict[str, Any], dict[str, list]]:
         "recording": str(path),
         "truncated": rec.truncated,
         "cycles": len(cycles),
-        "misses": sum(misses.values()),
+        # the other side's view decides; the gateway's own deadline is a diagnostic
+        "misses": ended[-1].get("misses") if ended else None,
+        "misses_seen_by_controller": ended[-1].get("misses_seen_by_controller") if ended else None,
+        "gateway_misses": sum(misses.values()),
         "misses_by_class": misses,
         "latency_p50_ms": round(_percentile(latencies, 50), 4) if latencies else None,
         "latency_p99_ms": round(_percentile(latencies, 99), 4) if latencies else None,
@@ -197,13 +206,15 @@ def run(args: argparse.Namespace) -> int:
     s = summary
     print(f"recording      {s['recording']}{' (truncated)' if s['truncated'] else ''}")
     print(f"cycles         {s['cycles']}")
+    counted = "not known: the recording has no summary" if s["misses"] is None else s["misses"]
+    print(f"misses         {counted} (as the controller counted them)")
     print(
-        f"misses         {s['misses']}  "
+        f"gateway late   {s['gateway_misses']} by its own deadline (a diagnostic): "
         + ", ".join(f"{k} {v}" for k, v in s["misses_by_class"].items())
     )
     print(
-        f"latency (ms)   p50 {s['latency_p50_ms']}  p99 {s['latency_p99_ms']}  "
-        f"p99.9 {s['latency_p999_ms']}  max {s['latency_max_ms']}"
+        f"latency (ms)   gateway's read to write: p50 {s['latency_p50_ms']}  "
+        f"p99 {s['latency_p99_ms']}  p99.9 {s['latency_p999_ms']}  max {s['latency_max_ms']}"
     )
     print(
         f"standoff (mm)  RMS {s['standoff_rms_mm']}  max {s['standoff_max_mm']}  "
