@@ -79,6 +79,10 @@ def test_config_from_file_and_flags(tmp_path: Path) -> None:
         ("{mode: 'bogus'}", "refused"),
         ("{a: " + "[" * 50_000 + "]" * 50_000 + "}", "nested too deeply"),
         ("{mode: 'peer', x: '\udcff'}", "not UTF-8"),
+        # plain JSON after line comments (read by the json module): the same verdicts
+        ('// a comment\n{"a": ' + "[" * 50_000 + "]" * 50_000 + "}", "nested too deeply"),
+        ("// a comment\n[1]", "allowed: object"),
+        ('// a comment\n{"mode": "bogus"}', "refused"),
     ],
 )
 def test_bad_config_files_are_named(tmp_path: Path, text: str, needle: str) -> None:
@@ -87,6 +91,26 @@ def test_bad_config_files_are_named(tmp_path: Path, text: str, needle: str) -> N
     with pytest.raises(ValueError, match=needle) as info:
         config_from_file(path)
     assert str(path) in str(info.value)
+
+
+@pytest.mark.parametrize(
+    "text",
+    [
+        '// written by keys init\n// secret\n{"mode": "peer", "listen": {"endpoints": []}}',
+        '  // indented\n{"a": [1, 2.5, -3e2, true, null, "x//y"]}',
+        '{"a": 1}',
+        "// JSON5 after the comment\n{a: 1, b: [2,],}",
+        '// a comment\n{"a": 1 /* inline */}',
+        '{"a": NaN, "b": Infinity}',
+    ],
+)
+def test_config_text_reads_as_json5_reads_it(text: str) -> None:
+    """protocols/zenoh.md: a config file is JSON5; the JSON shortcut gives json5's value."""
+    import json5
+
+    from valter.bus.config import loads_json5
+
+    assert json.dumps(loads_json5(text)) == json.dumps(json5.loads(text))
 
 
 def test_an_endless_config_file_is_read_no_further_than_the_bound() -> None:
