@@ -102,15 +102,30 @@ def test_bad_config_files_are_named(tmp_path: Path, text: str, needle: str) -> N
         "// JSON5 after the comment\n{a: 1, b: [2,],}",
         '// a comment\n{"a": 1 /* inline */}',
         '{"a": NaN, "b": Infinity}',
+        '// comment ended by CR\r{"a": 1}',
+        # characters Python splits or strips on where JSON5 does not (json5 refuses all)
+        '// c\x0c{"a": 1}',
+        '// c\x0b{"a": 1}',
+        '// c\x85{"a": 1}',
+        '\x1f// c\n{"a": 1}',
+        '// c\r"x"\n{"a": 1}',
+        "// only a comment",
     ],
 )
 def test_config_text_reads_as_json5_reads_it(text: str) -> None:
-    """protocols/zenoh.md: a config file is JSON5; the JSON shortcut gives json5's value."""
+    """protocols/zenoh.md: a config file is JSON5; the JSON shortcut gives json5's value,
+    or refuses what json5 refuses."""
     import json5
 
     from valter.bus.config import loads_json5
 
-    assert json.dumps(loads_json5(text)) == json.dumps(json5.loads(text))
+    try:
+        expected = json.dumps(json5.loads(text))
+    except ValueError:
+        with pytest.raises(ValueError):
+            loads_json5(text)
+    else:
+        assert json.dumps(loads_json5(text)) == expected
 
 
 def test_an_endless_config_file_is_read_no_further_than_the_bound() -> None:

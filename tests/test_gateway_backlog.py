@@ -215,3 +215,23 @@ def test_a_sample_that_comes_during_a_poll_is_stamped_when_it_is_taken(bus) -> N
         telemetry._subscribers[0] = fifo
     assert len(taken) == 1
     assert taken[0].received_mono_ns >= sent[0]
+
+
+def test_a_foreign_key_behind_the_genuine_sample_does_not_hide_it_from_the_check_ahead() -> None:
+    """docs/gateway.md, "Sample choice": each slice checks the newest sample of each
+    source ahead of the backlog. A sample on a key no source has (a wildcard put reaches
+    the source's subscriber under its own key) queued after the source's newest one is
+    refused as unknown_source, and the genuine one is still checked ahead."""
+    from gateway.intake import SampleIntake
+    from gateway.safety import SampleGate
+
+    intake = SampleIntake(SampleGate.from_config(build_config({})))
+    genuine = _message(7, age_ms=1.0)
+    foreign = SensorMessage(
+        "valter/puma/sensor/ultrasound/*", genuine.data, genuine.received_mono_ns,
+        genuine.received_wall_ns, None, None, None, genuine.size,
+    )  # fmt: skip
+    intake.take([_message(6, age_ms=2.0), genuine, foreign])
+    intake.ahead([])
+    assert intake.gate.accepted == 1 and intake.gate.latest.seq == 7
+    assert intake.gate.rejected["unknown_source"] == 1

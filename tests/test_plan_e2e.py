@@ -47,7 +47,7 @@ def test_bad_input_is_refused(tmp_path) -> None:
     assert missing.returncode == 1 and "no such model file" in missing.stderr
     noise = valter("plan", "e2e", "x.stl", "--noise-mm", "-1", "--out", str(tmp_path / "o"))
     assert noise.returncode == 2 and "--noise-mm" in noise.stderr
-    for bad in ("0", "-16", "nan"):
+    for bad in ("0", "-16", "nan", "0.5", "1001"):  # allowed: [1, 1000] mm
         index = valter("plan", "e2e", "x.stl", "--probe-index", bad, "--out", str(tmp_path / "o"))
         assert index.returncode == 2 and "--probe-index" in index.stderr, index.stderr
         assert f"'{bad}'" in index.stderr and "allowed" in index.stderr, index.stderr

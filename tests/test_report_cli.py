@@ -75,24 +75,27 @@ def test_report_summary_and_plots(recording, tmp_path):
 
 def test_misses_are_the_controllers_count_from_the_recorded_summary(recording, tmp_path):
     """docs/gateway.md, ``valter report``: ``misses`` and ``misses_seen_by_controller`` are
-    the controller's count, from the recording's ``/gateway/summary``; a recording without
+    the controller's count, from the recording's ``/gateway/summary``, whatever the
+    gateway's own deadline judged of the cycles (``gateway_misses``); a recording without
     its summary (as SIGKILL leaves one) has none to give: null, and the text says so."""
-    from valter.recording import read_recording
-
-    ended = [m.data for m in read_recording(recording).messages if m.topic == "/gateway/summary"]
-    s = json.loads(_report(recording, "--json").stdout)
-    assert s["misses"] == ended[-1]["misses"]
-    assert s["misses_seen_by_controller"] == ended[-1]["misses_seen_by_controller"]
-    cut = tmp_path / "cut.mcap"  # as SIGKILL leaves one: everything but the summary
-    _copy_without(recording, cut, "/gateway/summary")
+    told = tmp_path / "told.mcap"  # the controller counted 6, unlike the cycles' own flags
+    seen = {"flagged": 4, "reply_timeout": 2, "requests_not_received": 0}
+    _copy(recording, told, {"misses": 6, "misses_seen_by_controller": seen})
+    s = json.loads(_report(told, "--json").stdout)
+    assert s["misses"] == 6 and s["misses_seen_by_controller"] == seen
+    assert s["gateway_misses"] == sum(s["misses_by_class"].values())
+    assert "6 (as the controller counted them)" in _report(told).stdout
+    cut = tmp_path / "cut.mcap"
+    _copy(recording, cut, None)
     cut_run = _report(cut, "--json")
     assert cut_run.returncode == 0, cut_run.stderr
     assert json.loads(cut_run.stdout)["misses"] is None
-    assert "not known" in _report(cut).stdout
+    assert "not known: the recording has no summary" in _report(cut).stdout
 
 
-def _copy_without(source, target, topic: str) -> None:
-    """``source``'s messages but ``topic``'s into a new MCAP file ``target``."""
+def _copy(source, target, summary: dict | None) -> None:
+    """``source``'s messages into a new MCAP file ``target``, its ``/gateway/summary``
+    updated with ``summary`` (None: left out)."""
     from mcap.reader import make_reader
     from mcap.writer import Writer
 
@@ -102,8 +105,11 @@ def _copy_without(source, target, topic: str) -> None:
         schemas: dict[int, int] = {}
         channels: dict[int, int] = {}
         for schema, channel, message in make_reader(f).iter_messages():
-            if channel.topic == topic:
-                continue
+            data = message.data
+            if channel.topic == "/gateway/summary":
+                if summary is None:
+                    continue
+                data = json.dumps({**json.loads(data), **summary}).encode()
             if schema is not None and schema.id not in schemas:
                 schemas[schema.id] = writer.register_schema(
                     schema.name, schema.encoding, schema.data
@@ -113,9 +119,7 @@ def _copy_without(source, target, topic: str) -> None:
                     channel.topic, channel.message_encoding,
                     schemas.get(schema.id, 0) if schema else 0,
                 )  # fmt: skip
-            writer.add_message(
-                channels[channel.id], message.log_time, message.data, message.publish_time
-            )
+            writer.add_message(channels[channel.id], message.log_time, data, message.publish_time)
         writer.finish()
 
 

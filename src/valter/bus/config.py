@@ -78,18 +78,27 @@ def loopback_config(
     return peer_config(listen, [loopback_endpoint(p) for p in connect_ports])
 
 
+#: characters that end a JSON5 line comment, or that JSON5 does not take for white space,
+#: where Python's str methods would differ: a comment holding one goes to json5
+_ODD_IN_COMMENT = frozenset("\r\x0b\x0c\x1c\x1d\x1e\x1f\x85\u2028\u2029")
+
+
 def loads_json5(text: str):
     """``json5.loads(text)``, by the json module when the text is plain JSON after its
     leading ``//`` comment lines (JSON is a subset of JSON5: the same value), as every
     config ``valter keys init`` writes is. json5's pure-Python parser took 0.14 s for one
-    of those 4 kB files, in every process that starts; the guard against deep nesting is
-    kept (json raises RecursionError too, which :func:`parse_text` reports)."""
-    lines = text.splitlines(keepends=True)
-    first = 0
-    while first < len(lines) and lines[first].lstrip().startswith("//"):
-        first += 1
+    of those 4 kB files, in every process that starts. Deep nesting still raises
+    RecursionError (which :func:`parse_text` reports), but json's limit is about 990
+    levels where json5's is about 60 (Zenoh parses 5000)."""
+    body = text
+    while (rest := body.lstrip(" \t\n")).startswith("//"):
+        end = rest.find("\n")
+        comment = rest if end < 0 else rest[:end]
+        if _ODD_IN_COMMENT.intersection(comment):
+            return json5.loads(text)
+        body = "" if end < 0 else rest[end + 1 :]
     try:
-        return json.loads("".join(lines[first:]))
+        return json.loads(body)
     except ValueError:
         return json5.loads(text)
 

@@ -2,11 +2,11 @@
 
 Reads the MCAP with :mod:`valter.recording` only (a recording cut short by a crash reads
 up to its last complete chunk). The summary: cycles; misses as the controller counted them
-(the gateway's ``/gateway/summary`` in the file; None in a recording cut short, which has
-none) and, as a diagnostic beside them, the cycles the gateway's own deadline judged late,
-by class; the gateway's reply latency (request read to reply written) p50/p99/p99.9/max
-(ms); correction statistics (per axis, mm and degrees, in the ALTER frame); standoff error
-RMS/max (mm, all cycles and after the first second of ALTER).
+(the gateway's ``/gateway/summary`` in the file, ``summary_recorded``; None in a recording
+cut short, which has none) and, as a diagnostic beside them, the cycles the gateway's own
+deadline judged late, by class; the gateway's reply latency (request read to reply
+written) p50/p99/p99.9/max (ms); correction statistics (per axis, mm and degrees, in the
+ALTER frame); standoff error RMS/max (mm, all cycles and after the first second of ALTER).
 With ``--out`` it writes ``latency_histogram.png`` and ``standoff_and_corrections.png``.
 
 Exit codes: 0 report written, 1 the file holds no gateway cycles or is damaged (a chunk
@@ -108,6 +108,7 @@ def summarise(path: Path) -> tuple[dict[str, Any], dict[str, list]]:
         "truncated": rec.truncated,
         "cycles": len(cycles),
         # the other side's view decides; the gateway's own deadline is a diagnostic
+        "summary_recorded": bool(ended),
         "misses": ended[-1].get("misses") if ended else None,
         "misses_seen_by_controller": ended[-1].get("misses_seen_by_controller") if ended else None,
         "gateway_misses": sum(misses.values()),
@@ -206,7 +207,10 @@ def run(args: argparse.Namespace) -> int:
     s = summary
     print(f"recording      {s['recording']}{' (truncated)' if s['truncated'] else ''}")
     print(f"cycles         {s['cycles']}")
-    counted = "not known: the recording has no summary" if s["misses"] is None else s["misses"]
+    counted = s["misses"]
+    if counted is None:
+        why = "summary has no count" if s["summary_recorded"] else "recording has no summary"
+        counted = f"not known: the {why}"
     print(f"misses         {counted} (as the controller counted them)")
     print(
         f"gateway late   {s['gateway_misses']} by its own deadline (a diagnostic): "
