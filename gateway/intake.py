@@ -153,16 +153,7 @@ class SampleIntake:
         those of ``newest`` (still in Zenoh's FIFO: :meth:`gateway.telemetry.Telemetry.
         newest`), else the source's last one queued; each once."""
         # an oversized one cannot serve: it waits for its turn, and the one before it serves
-        latest: dict[str, SensorMessage] = {}
-        gate, sources, found = self.gate, len(self.gate.sources), 0
-        for m in reversed(self.inbox):  # newest first, until each source has one
-            if m.size <= MAX_SAMPLE_BYTES and m.key not in latest:
-                latest[m.key] = m
-                # a key no source has (a wildcard put reaches the exact key's subscriber
-                # with its own key) must not end the search for a genuine one
-                found += gate.classify(m.key)[1]
-                if found == sources:
-                    break
+        latest = {m.key: m for m in self.inbox if m.size <= MAX_SAMPLE_BYTES}
         latest.update((m.key, m) for m in newest if m.size <= MAX_SAMPLE_BYTES)
         ahead = self._ahead
         for message in latest.values():

@@ -90,12 +90,12 @@ class SampleFeed:
             self._tick.cancel()
             self.next_tick(period_s, self._tick_work)
 
-    def poll(self, bus: SampleSource | None = None) -> None:
-        """Queue what the source (``bus``, default the current one) received since the
-        last poll (nothing checked), unless :data:`REFILL_BELOW` samples or more already
-        wait."""
-        if bus is None:
-            bus = self.bus()
+    def poll(self) -> None:
+        """Queue what the source received since the last poll (nothing checked), unless
+        :data:`REFILL_BELOW` samples or more already wait."""
+        self._poll(self.bus())
+
+    def _poll(self, bus: SampleSource | None) -> None:
         if bus is not None and len(self.intake) < REFILL_BELOW:
             self.intake.take(bus.poll())
 
@@ -105,7 +105,7 @@ class SampleFeed:
         window: the rest then waits for the reply (which queues this again), so the checks
         never run into the request."""
         bus = self.bus()
-        self.poll(bus)
+        self._poll(bus)
         more = self.intake.drain(SLICE_BUDGET_NS)
         # at most one check a source; lockstep serves each request its own cycle's sample
         if bus is not None and self.next_request.wall_clock:

@@ -66,9 +66,10 @@ def summarise(path: Path) -> tuple[dict[str, Any], dict[str, list]]:
     rec = read_recording(
         path, topics=["/gateway/cycle", "/gateway/correction", "/alter/start", "/gateway/summary"]
     )
-    cycles = [m for m in rec.messages if m.topic == "/gateway/cycle"]
-    ended = [m.data for m in rec.messages if m.topic == "/gateway/summary"]
-    corrections = [m for m in rec.messages if m.topic == "/gateway/correction"]
+    cycles = rec.topic("/gateway/cycle")
+    summaries = rec.topic("/gateway/summary")
+    ended = summaries[-1].data if summaries else {}  # the gateway's, at its exit
+    corrections = rec.topic("/gateway/correction")
     latencies = sorted(m.data["latency_ms"] for m in cycles)
     misses = dict.fromkeys(MISS_CLASSES, 0)
     flags: dict[str, int] = {}
@@ -77,7 +78,7 @@ def summarise(path: Path) -> tuple[dict[str, Any], dict[str, list]]:
             misses[m.data["miss"]] += 1
         for f in m.data["flags"]:
             flags[f] = flags.get(f, 0) + 1
-    starts = [m for m in rec.messages if m.topic == "/alter/start"]
+    starts = rec.topic("/alter/start")
     period_s = starts[0].data["cycle_us"] / 1e6 if starts else 0.028
     first = corrections[0].data["cycle"] if corrections else 0
 
@@ -108,9 +109,9 @@ def summarise(path: Path) -> tuple[dict[str, Any], dict[str, list]]:
         "truncated": rec.truncated,
         "cycles": len(cycles),
         # the other side's view decides; the gateway's own deadline is a diagnostic
-        "summary_recorded": bool(ended),
-        "misses": ended[-1].get("misses") if ended else None,
-        "misses_seen_by_controller": ended[-1].get("misses_seen_by_controller") if ended else None,
+        "summary_recorded": bool(summaries),
+        "misses": ended.get("misses"),
+        "misses_seen_by_controller": ended.get("misses_seen_by_controller"),
         "gateway_misses": sum(misses.values()),
         "misses_by_class": misses,
         "latency_p50_ms": round(_percentile(latencies, 50), 4) if latencies else None,
