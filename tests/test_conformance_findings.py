@@ -201,11 +201,13 @@ def test_a_device_at_another_rate_is_named(tmp_path):
     assert check.verdict is Verdict.FAIL and "19200" in check.detail, check.detail
 
 
-def _timed_out(role, *, suite_stalled: bool):
+def _timed_out(role, case: str):
     """A clean session of 20 requests on the 28 ms grid that the controller ended with
-    ERROR REPLY_TIMEOUT (timeout_cycles 3: misses at boundaries 17-20). ``suite_stalled``:
-    this machine stalled from boundary 16 on and the suite sent no reply to requests
-    16-19; otherwise every reply was on the line in time (the controller's miscount)."""
+    ERROR REPLY_TIMEOUT (timeout_cycles 3: misses at boundaries 17-20). ``case``:
+    ``stalled``, this machine stalled from boundary 16 on and the suite sent no reply to
+    requests 16-19; ``late_requests``, requests 16-19 reached the line 40 ms after their
+    boundaries (a starved controller); ``miscount``, every reply was on the line in time;
+    ``unflagged``, as ``miscount`` but no request carried REPLY_MISSED."""
     from valter.conformance.as_controller import READY_JOINTS, READY_LOCATION
     from valter.conformance.host_records import Session
     from valter.conformance.line import Tx
@@ -217,44 +219,55 @@ def _timed_out(role, *, suite_stalled: bool):
     s.report, s.t_report = LocationReport(0, *READY_LOCATION, READY_JOINTS), t0 - 0.05
     s.report_times = (t0 - 0.06, t0 - 0.06, t0 - 0.06)
     for i in range(20):
-        first = t0 + i * t + tb
-        status = Status.MOVING | (Status.REPLY_MISSED if i >= 17 else 0)
+        first = t0 + i * t + tb + (0.040 if case == "late_requests" and i >= 16 else 0.0)
+        missed = i >= 17 and case != "unflagged"
+        status = Status.MOVING | (Status.REPLY_MISSED if missed else 0)
         s.requests.append((CycleRequest(i, status), first, first + 18 * tb))
         s.reads.append((first, first))
-        if not (suite_stalled and i >= 16):
+        if not (case == "stalled" and i >= 16):
             s.reply_end[i] = Tx(first + 40 * tb)
     end = t0 + 20 * t + 0.001
     s.errors.append((Error(20, ErrorCode.REPLY_TIMEOUT, 4), end))
     s.end, s.t_end, s.final_report = AlterEnd(19, EndReason.ERROR), end, True
-    if suite_stalled:
+    if case == "stalled":
         role.stalls._ring.append(Stall(int((t0 + 16 * t + 0.002) * 1e9), int((end + 0.3) * 1e9)))
     role.sessions.append(s)
 
 
-@pytest.mark.parametrize("suite_stalled", [True, False])
-def test_a_time_out_this_machine_caused_is_stalled_not_failed(tmp_path, suite_stalled):
+@pytest.mark.parametrize("case", ["stalled", "late_requests", "miscount", "unflagged"])
+def test_a_time_out_is_judged_by_whose_misses_led_to_it(tmp_path, case):
     """conformance.md section 2: when this machine stalls long enough for the controller to
     time out during a clean session, SES-4 and SES-2 are STALLED (the sessions after it
-    never run: NOT-RUN), not FAIL; the same time-out with every reply on time is the
-    controller's (FAIL)."""
+    never run: NOT-RUN), not FAIL. When the misses were the controller's (its requests
+    late, or on-time replies counted as missed), CYC-3 fails on them and the time-out,
+    which CYC-5 demands, fails no other check; a time-out without the misses flagged
+    (CYC-4) fails SES-4."""
     from valter.conformance.as_host import HostRole
 
     line = Line(38400, pty_link=tmp_path / "l")
     try:
         role = HostRole(line, Report("controller", "x", 38400))
-        _timed_out(role, suite_stalled=suite_stalled)
+        _timed_out(role, case)
         role.versions.append(2)
         role._judge_sessions()
     finally:
         line.close()
     got = {r.check: r for r in role.report.results}
-    if suite_stalled:
+    failed = {r.check for r in role.report.failures()}
+    if case == "unflagged":
+        assert "alter_end" in failed and "REPLY_MISSED" in got["alter_end"].detail
+        return
+    assert got["timeout"].verdict is Verdict.NOT_RUN  # the program stopped
+    assert "the program stopped" in got["timeout"].detail
+    if case == "stalled":
         for name in ("alter_end", "sessions", "no_miss"):
             assert got[name].verdict is Verdict.STALLED, got[name]
         assert "this machine caused" in got["sessions"].detail
-        assert got["timeout"].verdict is Verdict.NOT_RUN  # the program stopped
-        assert "the program stopped" in got["timeout"].detail
-        assert not role.report.failures(), role.report.failures()
-    else:
-        failed = {r.check for r in role.report.failures()}
-        assert {"alter_end", "sessions", "no_miss"} <= failed, failed
+        assert not failed, role.report.failures()
+        return
+    cause = "request_late" if case == "late_requests" else "controller"
+    assert failed == ({"no_miss", "request_grid"} if case == "late_requests" else {"no_miss"})
+    assert f"3 {cause}" in got["no_miss"].detail, got["no_miss"].detail
+    assert got["alter_end"].verdict is Verdict.PASS and "see CYC-3" in got["alter_end"].detail
+    assert got["sessions"].verdict is Verdict.NOT_RUN, got["sessions"]
+    assert f"not all this machine's ({cause}" in got["sessions"].detail

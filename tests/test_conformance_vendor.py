@@ -78,7 +78,8 @@ def test_every_verdict_names_a_rule_of_the_spec_and_the_exit_code_matches(tmp_pa
     assert "STALLED" in table, table
     failed = [line.split()[1] for line in table.splitlines() if line.startswith("FAILED ")]
     if late_ms > 5.0:  # this machine starved the emulator too (its own figure): its timing
-        assert set(failed) <= {"TIM-3", "TIM-6", "CYC-3"}, table  # may fail, nothing else
+        # may fail, nothing else (a time-out its late requests led to included: section 2)
+        assert set(failed) <= {"TIM-3", "TIM-6", "CYC-3"}, table
         assert not failed or "NOTE: " in table, table
     else:
         assert code == 3 and not failed, table

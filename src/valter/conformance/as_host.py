@@ -50,6 +50,7 @@ class HostRole(SessionVerdicts, ProbeVerdicts, IdleLinkChecks, Suite):
         self.on_message = self._on_message
         self.problems: dict[str, list[str]] = defaultdict(list)
         self.excused: dict[str, list[str]] = defaultdict(list)  # problems this machine caused
+        self.noted: dict[str, list[str]] = defaultdict(list)  # what another check judges
         self.stop_reason = ""  # why the program stopped early, when the suite knows
         self.versions: list[int] = []  # the version of each ALTER_START (17 bytes: 1)
 

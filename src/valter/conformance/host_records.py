@@ -34,6 +34,8 @@ class Session:
     host_end_sent: int | None = None  # request index at which we sent ALTER_END
     #: why a time-out that ended this session was this machine's doing ("": it was not)
     spoiled: str = ""
+    #: why a time-out with misses the controller caused (CYC-3) ended this session ("": none)
+    stopped: str = ""
 
     @property
     def cycle_s(self) -> float:

@@ -145,11 +145,12 @@ class SessionVerdicts:
             why = self.stop_reason or "the program ran fewer than two sessions"
             self.check("back_to_back", "session", None, f"not reached: {why}")
         spoiled = [s for s in clean if s.spoiled]
-        broken = [s for s in clean if s not in complete and not s.spoiled]
+        cut = [s.spoiled or s.stopped for s in clean if s.spoiled or s.stopped]  # time-outs
+        broken = [s for s in clean if s not in complete and not s.spoiled and not s.stopped]
         planned = SESSIONS.count("clean")
         detail = f"{len(complete)} of {planned} clean sessions complete"
-        if spoiled:
-            detail += f"; {spoiled[0].spoiled}"
+        if cut:
+            detail += f"; {cut[0]}"
         if len(clean) < planned:
             detail += f"; {planned - len(clean)} never ran"
         ok = True if len(complete) >= planned else False if broken else None
@@ -243,33 +244,48 @@ class SessionVerdicts:
             f"{req_j.cycle} was on the line {1e3 * (due - end):.1f} ms before it was due"
         )
 
-    def _spoiled(self, s: Session, tag: str) -> str:
-        """Why a clean session that ended in REPLY_TIMEOUT was this machine's doing: each of
-        the timeout_cycles + 1 misses that ended it was the suite's (a stall of this
-        machine, or its own reply late); "" when it did not end so, or a miss was the
-        controller's."""
+    def _time_out_misses(self, s: Session) -> list[int] | None:
+        """The boundaries (request indices) of the timeout_cycles + 1 consecutive misses
+        that ended ``s`` by ERROR REPLY_TIMEOUT (CYC-5: the last one is the boundary after
+        the last request); None when the session did not end so."""
         if s.end is None or s.end.reason is not EndReason.ERROR:
-            return ""
+            return None
         if not any(e.code is ErrorCode.REPLY_TIMEOUT for e, _ in s.errors):
-            return ""
+            return None
         n, lead, tmo = len(s.requests), s.start.reply_lead, s.start.timeout_cycles
-        misses = [i for i in range(n - tmo, n + 1) if i >= lead]
-        causes = {self._miss_cause(s, i, tag, self.line.byte_s)[0] for i in misses}
-        if not misses or not causes <= set(SUITES_CAUSES):
-            return ""
-        return (
-            f"{tag} ended by REPLY_TIMEOUT after {len(misses)} misses this machine caused "
-            f"({', '.join(sorted(causes))})"
-        )
+        return [i for i in range(n - tmo, n + 1) if i >= lead]
+
+    def _judge_time_out(self, s: Session, tag: str, misses: list[int]) -> None:
+        """A clean session the controller ended by its time-out (CYC-5, SES-6), which stops
+        the program. When every miss that led to it was this machine's (a stall, the
+        suite's reply late), SES-4 and SES-2 are STALLED; when some were the controller's,
+        CYC-3 fails on them and the end broke no rule of SES-4 (no ALTOFF ended the
+        session), so long as each request before it carried REPLY_MISSED (CYC-4) and the
+        report followed (SES-6)."""
+        causes = sorted({self._miss_cause(s, i, tag, self.line.byte_s)[0] for i in misses})
+        said = f"{tag} ended by REPLY_TIMEOUT after {len(misses)} misses"
+        flagged = all(s.requests[i][0].status & Status.REPLY_MISSED for i in misses[:-1])
+        if not misses or not flagged or not s.final_report:
+            self.problems["alter_end"].append(
+                f"{said}, but not every request before it carried REPLY_MISSED (CYC-4) or no "
+                "report followed (SES-6)"
+            )
+            return
+        if set(causes) <= set(SUITES_CAUSES):
+            s.spoiled = f"{said} this machine caused ({', '.join(causes)})"
+            self.excused["alter_end"].append(s.spoiled)
+        else:
+            s.stopped = f"{said}, not all this machine's ({', '.join(causes)}: see CYC-3)"
+            self.noted["alter_end"].append(s.stopped)
+        self.stop_reason = f"the program stopped: {s.spoiled or s.stopped}"
 
     def _judge_end(self, s: Session, tag: str) -> None:
         if s.end is None:
             self.problems["alter_end"].append(f"{tag}: no ALTER_END")
             return
-        s.spoiled = self._spoiled(s, tag)
-        if s.spoiled:  # the time-out stops the program: later sessions never run
-            self.excused["alter_end"].append(s.spoiled)
-            self.stop_reason = f"the program stopped: {s.spoiled}"
+        misses = self._time_out_misses(s)
+        if misses is not None:  # the time-out stops the program: later sessions never run
+            self._judge_time_out(s, tag, misses)
             return
         last = s.requests[-1][0].cycle if s.requests else None
         if s.end.reason is not EndReason.PROGRAM or s.end.cycle != last or not s.final_report:
@@ -281,9 +297,11 @@ class SessionVerdicts:
 
     def _aggregate(self, name: str, area: str) -> None:
         """One verdict over the problems found; STALLED when the only ones were this
-        machine's doing (``excused``)."""
+        machine's doing (``excused``); what is ``noted`` (a finding of another check) is
+        named in the detail of a pass."""
         problems, excused = self.problems.get(name, []), self.excused.get(name, [])
-        detail = "; ".join((problems or excused)[:3]) or "as specified"
+        noted = self.noted.get(name, [])
+        detail = "; ".join((problems or excused or noted)[:3]) or "as specified"
         result = self.check(name, area, not problems, detail)
         if result is not None and not problems and excused:
             result.verdict = Verdict.STALLED
