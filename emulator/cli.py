@@ -20,14 +20,14 @@ import argparse
 import sys
 from collections.abc import Sequence
 
+from emulator.offset import AlterLimits
 from emulator.options import EmulatorOptions
 from valter.argv import OneLineParser, add_field, join_negative_vectors
 from valter.bus.config import add_zenoh_arguments
 from valter.entry import EXIT_FAILURE, entry_point
 from valter.protocol.timing import BAUD_RATES, DEFAULT_BAUD
-from valter.protocol.wire_types import STEP_MAX_DEG, STEP_MAX_MM, TOTAL_MAX_DEG, TOTAL_MAX_MM
 from valter.realtime import CPUS, PRIORITY
-from valter.schema import Float, Int, Vector
+from valter.schema import Float, Int, Vector, fields_of
 
 DESCRIPTION = """\
 Emulate a Unimation VAL-II controller with a PUMA 560 for external ALTER over DDCMP
@@ -186,29 +186,16 @@ def build_parser() -> argparse.ArgumentParser:
         "smallest that leaves the host 5 ms at --baud)",
         metavar="L",
     )
-    for flag, kind, what, default in (
-        ("--step-limit-mm", Float(0.01, STEP_MAX_MM, "mm"), "dx, dy, dz", 2.0),
-        ("--step-limit-deg", Float(0.001, STEP_MAX_DEG, "deg"), "rx, ry, rz", 0.5),
+    limits = {plan.name: plan for plan in fields_of(AlterLimits)}  # the wire's ranges
+    for flag, name in (
+        ("--step-limit-mm", "step_mm"),
+        ("--step-limit-deg", "step_deg"),
+        ("--total-limit-mm", "total_mm"),
+        ("--total-limit-deg", "total_deg"),
     ):
+        plan = limits[name]
         add_field(
-            alter,
-            flag,
-            kind,
-            f"per-cycle limit of each of {what}",
-            default=default,
-            metavar=kind.unit.upper(),
-        )
-    for flag, kind, what, default in (
-        ("--total-limit-mm", Float(0.01, TOTAL_MAX_MM, "mm"), "translation", 20.0),
-        ("--total-limit-deg", Float(0.001, TOTAL_MAX_DEG, "deg"), "rotation", 5.0),
-    ):
-        add_field(
-            alter,
-            flag,
-            kind,
-            f"limit of each component of the total {what} offset",
-            default=default,
-            metavar=kind.unit.upper(),
+            alter, flag, plan.kind, plan.doc, default=plan.default, metavar=plan.kind.unit.upper()
         )
 
     truth = parser.add_argument_group("ground truth over Zenoh (valter/<robot>/sim/truth)")

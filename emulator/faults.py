@@ -31,6 +31,7 @@ from dataclasses import dataclass
 
 from valter.protocol.ddcmp import ENQ, SOH, ControlType, DataFrame
 from valter.protocol.messages import MsgType
+from valter.schema import Float, Record, spec
 
 CONTROL_LENGTH = 8
 HEADER_LENGTH = 8
@@ -54,23 +55,20 @@ def split_frames(data: bytes) -> list[bytes]:
     return frames
 
 
-@dataclass(frozen=True, slots=True)
-class LineFaultRates:
+_RATE = Float(0.0, 1.0)
+
+
+@dataclass(frozen=True)
+class LineFaultRates(Record):
     """Probabilities (0..1) per written frame, and the delay of a delayed frame (s)."""
 
-    drop: float = 0.0
-    corrupt: float = 0.0
-    duplicate: float = 0.0
-    delay: float = 0.0
-    delay_s: float = 0.05
+    SCHEMA = "line fault rates"
 
-    def __post_init__(self) -> None:
-        for name in ("drop", "corrupt", "duplicate", "delay"):
-            value = getattr(self, name)
-            if not 0.0 <= value <= 1.0:
-                raise ValueError(f"{name} rate {value!r} out of range; allowed 0..1")
-        if not self.delay_s >= 0:
-            raise ValueError(f"delay {self.delay_s!r} s; must be >= 0")
+    drop: float = spec(_RATE, "probability that a frame never reaches the line", default=0.0)
+    corrupt: float = spec(_RATE, "probability that one bit of a frame flips", default=0.0)
+    duplicate: float = spec(_RATE, "probability that a frame is written twice", default=0.0)
+    delay: float = spec(_RATE, "probability that a frame is held delay_s", default=0.0)
+    delay_s: float = spec(Float(0.0, 60.0, "s"), "how long a delayed frame is held", default=0.05)
 
     @property
     def any(self) -> bool:

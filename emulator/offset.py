@@ -31,6 +31,8 @@ from typing import Final, NamedTuple
 
 from valter.kinematics.rigid import IDENTITY, Mat3, Rigid, mat_mul, mat_t_mul, mat_vec
 from valter.protocol.messages import NO_STATUS, AlterMode, Status
+from valter.protocol.wire_types import STEP_MAX_DEG, STEP_MAX_MM, TOTAL_MAX_DEG, TOTAL_MAX_MM
+from valter.schema import Float, Record, spec
 
 
 class AlterIncrement(NamedTuple):
@@ -62,20 +64,33 @@ MISSING: Final = _Missing()
 ZERO: Final = AlterIncrement()
 
 
-@dataclass(frozen=True, slots=True)
-class AlterLimits:
-    """Per-axis ALTER limits: per-cycle step and total offset, in mm and degrees."""
+@dataclass(frozen=True)
+class AlterLimits(Record):
+    """Per-axis ALTER limits: per-cycle step and total offset, in mm and degrees.
 
-    step_mm: float = 2.0
-    step_deg: float = 0.5
-    total_mm: float = 20.0
-    total_deg: float = 5.0
+    One set serves external and internal ALTER alike; external ALTER announces it in
+    ALTER_START, so its range is what that message carries: from the wire's resolution
+    (0.01 mm, 0.001 deg) to the largest ALTER_DATA step and ALTER_START total
+    (protocols/val2-alter.md section 3)."""
 
-    def __post_init__(self) -> None:
-        for name in ("step_mm", "step_deg", "total_mm", "total_deg"):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value > 0):
-                raise ValueError(f"ALTER limit {name} = {value!r}; it must be a positive number")
+    SCHEMA = "ALTER limits"
+
+    step_mm: float = spec(
+        Float(0.01, STEP_MAX_MM, "mm"), "per-cycle limit of each of dx, dy, dz", default=2.0
+    )
+    step_deg: float = spec(
+        Float(0.001, STEP_MAX_DEG, "deg"), "per-cycle limit of each of rx, ry, rz", default=0.5
+    )
+    total_mm: float = spec(
+        Float(0.01, TOTAL_MAX_MM, "mm"),
+        "limit of each component of the total translation offset",
+        default=20.0,
+    )
+    total_deg: float = spec(
+        Float(0.001, TOTAL_MAX_DEG, "deg"),
+        "limit of each component of the total rotation offset",
+        default=5.0,
+    )
 
 
 class AlterTimeout(Exception):

@@ -198,3 +198,18 @@ def test_alter_during_a_joint_interpolated_move():
     assert events(results, ProgramEnded) == [ProgramEnded("T", "completed")]
     np.testing.assert_allclose(pose(c)[0], (550, 50, 505), atol=1e-6)
     np.testing.assert_allclose(pose(c)[1], A.rotation(), atol=1e-9)
+
+
+@pytest.mark.parametrize(
+    "field, bad",
+    [("step_mm", 20.48), ("step_deg", 2.048), ("total_mm", 655.36), ("total_deg", 65.536),
+     ("step_mm", 0.0), ("total_deg", float("nan"))],
+)  # fmt: skip
+def test_alter_limits_stay_within_what_alter_start_can_announce(field, bad):
+    """docs/emulator.md's table of --step-limit-* and --total-limit-*: the controller's one
+    set of limits (external and internal ALTER alike) is refused outside those ranges,
+    naming the field and what is allowed."""
+    from emulator.offset import AlterLimits
+
+    with pytest.raises(ValueError, match=rf"'{field}' is .*; allowed: finite number in \["):
+        AlterLimits(**{field: bad})

@@ -59,7 +59,7 @@ def test_options_built_directly_run_a_program_to_its_end_in_lockstep(tmp_path, c
 def test_bad_options_are_a_setup_error_with_exit_code_2(tmp_path):
     with pytest.raises(SetupError) as bad:
         build(EmulatorOptions(no_truth=True, drop_rate=float("nan")))
-    assert bad.value.exit_code == 2 and "drop rate nan" in str(bad.value)
+    assert bad.value.exit_code == 2 and "'drop' is nan" in str(bad.value)
     with pytest.raises(SetupError) as missing:
         build(EmulatorOptions(no_truth=True, program=str(tmp_path / "none.v2")))
     assert missing.value.exit_code == 2 and "none.v2" in str(missing.value)

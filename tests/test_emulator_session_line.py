@@ -63,7 +63,7 @@ def test_corruption_flips_exactly_one_bit():
 
 
 def test_rates_outside_0_1_are_refused():
-    with pytest.raises(ValueError, match=r"drop rate 1\.5"):
+    with pytest.raises(ValueError, match=r"'drop' is 1\.5; allowed: finite number in \[0, 1\]"):
         LineFaultRates(drop=1.5)
 
 

@@ -248,7 +248,7 @@ def test_commanded_pose_undoes_the_offset_the_controller_applies(mode):
 
     nominal = Location(596.3, -150.05, 557.4, 90.0, -90.0, 30.0).to_matrix()
     nominal[:3, 3] /= 1000.0  # metres
-    limits = AlterLimits(step_mm=10.0, step_deg=5.0, total_mm=100.0, total_deg=30.0)
+    limits = AlterLimits(step_mm=10.0, step_deg=2.0, total_mm=100.0, total_deg=30.0)
     offset = PathOffset(
         AlterMode(mode), internal=False, limits=limits, timeout_cycles=3,
         start_rotation=from_matrix(nominal)[0],

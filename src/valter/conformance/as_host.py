@@ -12,6 +12,7 @@ from __future__ import annotations
 import struct
 from collections import defaultdict
 
+from valter.conformance.host_ends import EndVerdicts
 from valter.conformance.host_link import IdleLinkChecks
 from valter.conformance.host_probes import ProbeVerdicts
 from valter.conformance.host_records import Session
@@ -28,7 +29,7 @@ from valter.protocol.timing import budget
 ACK_LAG_SLACK_S = 0.005  # the suite acknowledged late when it took ack_delay + this
 
 
-class HostRole(SessionVerdicts, ProbeVerdicts, IdleLinkChecks, Suite):
+class HostRole(EndVerdicts, SessionVerdicts, ProbeVerdicts, IdleLinkChecks, Suite):
     role = "controller"
 
     def __init__(
