@@ -12,9 +12,8 @@ import sys
 from pathlib import Path
 
 from valter.argv import add_field
+from valter.cli.plan_common import EXIT_OK, EXIT_PROBLEM, CliError, guarded
 from valter.schema import Int
-
-EXIT_OK, EXIT_PROBLEM, EXIT_USAGE = 0, 1, 2
 
 
 def _triple(text: str) -> tuple[float, float, float]:
@@ -64,32 +63,23 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from valter.kinematics import KinematicsError
+    return guarded(lambda: _write(args), "valter paths", "the cylinder is out of reach")
+
+
+def _write(args: argparse.Namespace) -> int:
     from valter.paths import BEAM_TOOL, Cylinder, circles_program, spiral_program
 
-    try:
-        cylinder = Cylinder(args.base, args.radius, args.height)
-        common = {
-            "standoff_mm": args.standoff, "speed": args.speed, "alter_mode": args.alter_mode,
-        }  # fmt: skip
-        if args.kind == "circles":
-            scan = circles_program(
-                cylinder, rings=args.count, points_per_circle=args.points, **common
-            )
-        else:
-            scan = spiral_program(cylinder, turns=args.count, points_per_turn=args.points, **common)
-    except KinematicsError as exc:
-        print(f"valter paths: the cylinder is out of reach: {exc}", file=sys.stderr)
-        return EXIT_PROBLEM
-    except ValueError as exc:
-        print(f"valter paths: {exc}", file=sys.stderr)
-        return EXIT_USAGE
+    cylinder = Cylinder(args.base, args.radius, args.height)
+    common = {"standoff_mm": args.standoff, "speed": args.speed, "alter_mode": args.alter_mode}
+    if args.kind == "circles":
+        scan = circles_program(cylinder, rings=args.count, points_per_circle=args.points, **common)
+    else:
+        scan = spiral_program(cylinder, turns=args.count, points_per_turn=args.points, **common)
     if args.output is not None:
         try:
             args.output.write_text(scan.text, encoding="ascii")
         except OSError as exc:
-            print(f"valter paths: cannot write {args.output}: {exc.strerror}", file=sys.stderr)
-            return EXIT_PROBLEM
+            raise CliError(f"cannot write {args.output}: {exc.strerror}", EXIT_PROBLEM) from None
     if args.json:
         print(
             json.dumps(

@@ -48,10 +48,12 @@ def add_placement(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--cone", type=float, default=45.0, help="cone half-angle, deg (45)")
 
 
-def guarded(body, prog: str = PROG) -> int:
+def guarded(body, prog: str = PROG, unreachable: str = "unreachable") -> int:
+    """Run ``body`` (returns the exit code); print what it raises after ``prog``: a model or
+    a region the planner cannot use, a :class:`CliError`'s code, a pose out of the arm's
+    reach (after ``unreachable``): 1; an invalid value: 2."""
     from valter.kinematics import KinematicsError
-    from valter.planning.mesh_workpiece import ModelError
-    from valter.planning.raster import EmptySelectionError
+    from valter.planning.errors import EmptySelectionError, ModelError
 
     try:
         return body()
@@ -62,7 +64,7 @@ def guarded(body, prog: str = PROG) -> int:
         print(f"{prog}: {exc}", file=sys.stderr)
         return exc.code
     except KinematicsError as exc:
-        print(f"{prog}: unreachable: {exc}", file=sys.stderr)
+        print(f"{prog}: {unreachable}: {exc}", file=sys.stderr)
         return EXIT_PROBLEM
     except ValueError as exc:
         print(f"{prog}: {exc}", file=sys.stderr)

@@ -24,15 +24,11 @@ import numpy as np
 import trimesh
 
 from valter.flaws import MeshFlatBottomHole, mesh_flaw_from_dict
+from valter.planning.errors import ModelError
 from valter.planning.flaw_placement import PlacedDisc, place_disc
 from valter.workpiece import Hit, tilt_rotation
 
 MODEL_SUFFIXES = (".stl", ".obj", ".ply")
-
-
-class ModelError(Exception):
-    """A model file that cannot be used: missing, unreadable, not a triangle surface (a
-    runtime problem, exit 1, unlike a bad option value)."""
 
 
 def yaw_rotation(yaw_deg: float) -> np.ndarray:

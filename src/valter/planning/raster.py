@@ -33,16 +33,13 @@ from scipy.spatial import cKDTree
 
 from valter.kinematics import Location
 from valter.paths.scan import ScanPath, speed_for_surface, unwrap_angles
+from valter.planning.errors import EmptySelectionError
 from valter.planning.mesh_workpiece import MeshWorkpiece
 from valter.planning.reach import choose_config
 
 MESH_BEAM_TOOL = (1.0, 0.0, 0.0)
 """The beam's unit direction in the mesh probe's TOOL frame before its labelling turn
 (:func:`best_labelling`); the path's ``beam_tool`` is the turned one."""
-
-
-class EmptySelectionError(Exception):
-    """No face, or no ray-cast sample, lies in the selected region (exit 1)."""
 
 
 def probe_tool(
