@@ -17,11 +17,11 @@ the gateway does not accept never reach this queue (the subscription names the c
 sources); :meth:`SampleIntake.count_foreign` counts what a watching subscription saw of
 them, per source, in the slack.
 
-While a backlog waits (more queued, or still in Zenoh's FIFO, than a slice checks), the
+While a backlog waits (more queued, or still in Zenoh's queue, than a slice checks), the
 newest sample of each source is checked ahead of it (:meth:`SampleIntake.ahead`), so the
 requests are served fresh samples however long the backlog takes to clear; when the queue
 reaches such a sample it is neither checked nor recorded again (at most
-:data:`AHEAD_KEPT` are remembered, more than the FIFOs and the queue can hold).
+:data:`AHEAD_KEPT` are remembered, more than Zenoh's queues and this one can hold).
 
 Recording: every accepted sample (the replay needs them), and a bounded sample of the
 rejected ones (:data:`REJECTED_RECORD_RATE` per second, :data:`REJECTED_RECORD_BURST` at
@@ -48,7 +48,7 @@ from valter.protocol import CycleRequest
 REJECTED_RECORD_RATE = 20.0
 REJECTED_RECORD_BURST = 100.0
 #: samples checked ahead whose copy in the queue is still to come, remembered per source
-#: (a copy waits in Zenoh's FIFO or the queue, which hold fewer than this)
+#: (a copy waits in Zenoh's queue or this one, which hold fewer than this)
 AHEAD_KEPT = SAMPLE_QUEUE + 4 * POLL_LIMIT
 
 
@@ -85,7 +85,7 @@ class SampleIntake:
         self.unrecorded = 0
         #: identities of the samples checked ahead whose queued copy has not come yet
         self._ahead = RecentSet(AHEAD_KEPT * max(1, len(gate.sources)))
-        #: samples checked before older ones that were queued or in Zenoh's FIFO
+        #: samples checked before older ones that were queued here or in Zenoh's queue
         self.checked_ahead = 0
 
     def __len__(self) -> int:
@@ -150,7 +150,7 @@ class SampleIntake:
 
     def ahead(self, newest: Iterable[SensorMessage]) -> None:
         """Check and record now, ahead of the backlog, the newest sample of each source:
-        those of ``newest`` (still in Zenoh's FIFO: :meth:`gateway.telemetry.Telemetry.
+        those of ``newest`` (still in Zenoh's queue: :meth:`gateway.telemetry.Telemetry.
         newest`), else the source's last one queued; each once."""
         # an oversized one cannot serve: it waits for its turn, and the one before it serves
         latest = {m.key: m for m in self.inbox if m.size <= MAX_SAMPLE_BYTES}

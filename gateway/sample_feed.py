@@ -14,7 +14,7 @@ its idle period to its running one (gateway.loop), so the first request's sample
 older than the tick's period. Lockstep: the request's own sample is waited for
 (:class:`gateway.intake.LockstepWait`), so the loop polls and checks at once.
 
-While a backlog waits (a check slice leaves samples queued, or more wait in Zenoh's FIFO
+While a backlog waits (a check slice leaves samples queued, or more wait in Zenoh's queue
 than a poll takes), each slice also checks the newest sample of each source ahead of it
 (:meth:`gateway.intake.SampleIntake.ahead`, from the bus's ``newest``): a backlog that clears only
 slowly (the checks barely faster than the probe) no longer leaves every request a sample
@@ -22,7 +22,7 @@ older than ``max_age_ms``, which had ended sessions for data loss.
 
 Bounded: a poll takes at most :data:`gateway.telemetry.POLL_LIMIT` samples a source and
 happens only while fewer than :data:`REFILL_BELOW` wait to be checked, so under a flood
-the rest stays in Zenoh's bounded FIFO (its back-pressure applies) and the gateway's own
+the rest stays in Zenoh's bounded queue (its oldest overwritten) and the gateway's own
 queue stays short.
 """
 

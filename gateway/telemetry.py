@@ -3,15 +3,21 @@ status queryable. No Python runs on Zenoh's threads: every entity hands over thr
 Zenoh channel that the loop drains, so they never take the GIL from the loop.
 
 - **Samples**: one subscription per configured source, on its exact key
-  (``valter/<robot>/sensor/<kind>/<id>``), into a FIFO channel (:data:`SAMPLE_QUEUE`):
+  (``valter/<robot>/sensor/<kind>/<id>``), into a ring channel of :data:`SAMPLE_QUEUE`:
   samples on other keys, a flood under a made-up id included, are dropped by Zenoh and
-  cost the loop nothing. :meth:`Telemetry.poll` drains it (about 1.5 us a sample) between
-  requests (gateway.sample_feed says when); a payload over :data:`MAX_PAYLOAD_BYTES` is not
-  copied (its size is kept, the intake counts it ``oversized``).
-- **Newest sample**: beside each FIFO, a subscription on the same key into a ring of one,
-  so that while a backlog waits in the FIFO the newest sample can serve the requests
-  (:meth:`Telemetry.newest`; its FIFO copy comes later, and the intake neither checks nor
-  records it twice).
+  cost the loop nothing. A ring, not a FIFO: a full FIFO holds Zenoh's thread, which then
+  updates no subscription of the session (the ring of one below kept a sample seconds
+  old, every request found it stale, and the hold limit ended ALTER) and back-pressures
+  the probe's publisher; a ring overwrites its oldest sample, unchecked and unrecorded
+  (the gap shows in the recording's ``seq``), only when the loop is
+  :data:`SAMPLE_QUEUE` samples behind. :meth:`Telemetry.poll` drains it (about 1.5 us a
+  sample) between requests (gateway.sample_feed says when); a payload over
+  :data:`MAX_PAYLOAD_BYTES` is not copied (its size is kept, the intake counts it
+  ``oversized``).
+- **Newest sample**: beside each queue, a subscription on the same key into a ring of one,
+  so that while a backlog waits in the queue the newest sample can serve the requests
+  (:meth:`Telemetry.newest`; its queued copy comes later, and the intake neither checks
+  nor records it twice).
 - **Foreign samples**: a second subscription on ``valter/<robot>/sensor/*/*`` into a ring
   channel (:data:`FOREIGN_QUEUE`, oldest dropped) that the loop drains in its slack
   (:meth:`Telemetry.foreign`, keys and sizes only) so that samples on keys it does not
@@ -56,12 +62,12 @@ from valter.bus import (
     status_key,
 )
 
-#: samples the channel holds before Zenoh's thread waits (4 s of a 1 kHz sensor)
+#: samples a source's queue holds before the oldest is overwritten (4 s of a 1 kHz sensor)
 SAMPLE_QUEUE = 4096
 #: samples taken from one source per poll (a 1 kHz probe brings 28 in a 28 ms cycle)
 POLL_LIMIT = 64
 #: identities of the samples polled, kept per source so that Telemetry.newest never gives
-#: one again (four polls' worth: the ring lags the FIFO by microseconds)
+#: one again (four polls' worth: the ring of one lags the queue by microseconds)
 TAKEN_KEPT = 4 * POLL_LIMIT
 #: foreign samples kept between two drains (the rest are dropped, oldest first)
 FOREIGN_QUEUE = 4096
@@ -96,7 +102,7 @@ Identity = tuple[str, bytes, bytes | None, int]
 
 def identity(message: SensorMessage) -> Identity:
     """The key, payload, attachment and size of ``message``: the two copies of one sample
-    (its FIFO's and its ring's) are equal in all four; a copy with a forged attachment, or
+    (its queue's and its ring's) are equal in all four; a copy with a forged attachment, or
     an empty payload beside an oversized one (not copied), is another sample."""
     return (message.key, message.data, message.attachment, message.size)
 
@@ -128,7 +134,7 @@ class Telemetry:
         self._count_foreign = count_foreign
         self._subscribers = [
             session.declare_subscriber(
-                sensor_key(robot, *source.split("/", 1)), zenoh.handlers.FifoChannel(SAMPLE_QUEUE)
+                sensor_key(robot, *source.split("/", 1)), zenoh.handlers.RingChannel(SAMPLE_QUEUE)
             )
             for source in sources
         ]
@@ -155,7 +161,7 @@ class Telemetry:
         """The samples received since the last call, oldest first, undecoded (each stamped
         with the receive times of when it was taken), at most ``limit`` per source: with the
         caller polling only while its queue is short (gateway.sample_feed), a flood stays
-        in Zenoh's FIFO (whose back-pressure then applies) instead of costing the loop
+        in Zenoh's bounded ring (the oldest overwritten) instead of costing the loop
         milliseconds of copying."""
         out: list[SensorMessage] = []
         for subscriber, taken in zip(self._subscribers, self._taken, strict=True):
@@ -169,8 +175,8 @@ class Telemetry:
 
     def newest(self) -> list[SensorMessage]:
         """Per source, the newest sample received, if :meth:`poll` has not taken it yet
-        (its copy then still waits in the FIFO), else nothing; stamped when taken. Zenoh
-        hands each sample to the FIFO and to the ring one after the other on its own
+        (its copy then still waits in the queue), else nothing; stamped when taken. Zenoh
+        hands each sample to the queue and to the ring one after the other on its own
         thread, so the ring may lag what polls took: a sample among the last
         :data:`TAKEN_KEPT` taken is not given again."""
         out: list[SensorMessage] = []

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import asyncio
 import time
+from contextlib import contextmanager
 
 import pytest
 
@@ -86,10 +87,10 @@ def test_a_backlog_serves_fresh_samples_and_loses_none(monkeypatch) -> None:
         gw._loop.close()
 
 
-@pytest.fixture
-def bus():
+@contextmanager
+def _linked():
     """A gateway's Telemetry on real Zenoh (loopback, one source) and a probe's publisher
-    on its sample key, linked; closed after the test."""
+    on its sample key (congestion control BLOCK, as the plugins publish), linked."""
     import zenoh
 
     from gateway.telemetry import Telemetry
@@ -107,11 +108,41 @@ def bus():
     )  # fmt: skip
     publisher = probe.declare_publisher(KEY, congestion_control=zenoh.CongestionControl.BLOCK)
     time.sleep(0.5)  # the link
-    yield telemetry, publisher
-    publisher.undeclare()
-    telemetry.close()
-    probe.close()
-    gateway_side.close()
+    try:
+        yield telemetry, publisher
+    finally:
+        publisher.undeclare()
+        telemetry.close()
+        probe.close()
+        gateway_side.close()
+
+
+@pytest.fixture
+def bus():
+    """:func:`_linked`, closed after the test."""
+    with _linked() as linked:
+        yield linked
+
+
+def test_a_loop_a_whole_queue_behind_still_finds_the_newest_sample(monkeypatch) -> None:
+    """gateway/telemetry.py, "Samples": a loop that polls nothing while more samples come
+    than a source's queue holds (here 16) still finds the newest one (the ring of one beside
+    the queue is not held up), and its queue holds the newest 16, the older overwritten.
+    With a FIFO the ring of one stopped at the 16th sample and every request found it
+    stale, so the hold limit ended ALTER."""
+    monkeypatch.setattr("gateway.telemetry.SAMPLE_QUEUE", 16)
+    with _linked() as (telemetry, publisher):
+        sent = [_sample(k) for k in range(1, 201)]
+        for data in sent:
+            publisher.put(data)
+        deadline = time.monotonic() + 10.0
+        newest: list[SensorMessage] = []
+        while time.monotonic() < deadline and [m.data for m in newest] != [sent[-1]]:
+            time.sleep(0.1)
+            newest = telemetry.newest() or newest
+        assert [m.data for m in newest] == [sent[-1]], "the newest sample never came"
+        queued = telemetry.poll(limit=1000)
+        assert [m.data for m in queued] == sent[-16:]
 
 
 def test_telemetry_newest_is_the_newest_sample_a_poll_has_not_taken(bus) -> None:
