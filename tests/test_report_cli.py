@@ -93,9 +93,10 @@ def test_misses_are_the_controllers_count_from_the_recorded_summary(recording, t
     assert "not known: the recording has no summary" in _report(cut).stdout
 
 
-def _copy(source, target, summary: dict | None) -> None:
+def _copy(source, target, summary: dict | None, drop_seqs: range = range(0)) -> None:
     """``source``'s messages into a new MCAP file ``target``, its ``/gateway/summary``
-    updated with ``summary`` (None: left out)."""
+    updated with ``summary`` (None: left out), without the recorded samples whose ``seq``
+    is in ``drop_seqs``."""
     from mcap.reader import make_reader
     from mcap.writer import Writer
 
@@ -106,6 +107,8 @@ def _copy(source, target, summary: dict | None) -> None:
         channels: dict[int, int] = {}
         for schema, channel, message in make_reader(f).iter_messages():
             data = message.data
+            if channel.topic == "/sensor" and json.loads(data)["payload"]["seq"] in drop_seqs:
+                continue
             if channel.topic == "/gateway/summary":
                 if summary is None:
                     continue
@@ -121,6 +124,21 @@ def _copy(source, target, summary: dict | None) -> None:
                 )  # fmt: skip
             writer.add_message(channels[channel.id], message.log_time, data, message.publish_time)
         writer.finish()
+
+
+def test_samples_missing_from_the_recording_are_counted_per_key(recording, tmp_path):
+    """docs/gateway.md, ``valter report``: per sensor key, the samples recorded and the
+    ``seq`` numbers missing between them (what a loop far behind lets its Zenoh queue
+    overwrite, unchecked and unrecorded). The fixture's probe sent one sample a cycle;
+    a copy without five of them misses five."""
+    whole = json.loads(_report(recording, "--json").stdout)["samples"]
+    ((key, counts),) = whole.items()
+    assert key.endswith("/ultrasound0") and counts["missing"] == 0 and counts["recorded"] >= 50
+    holed = tmp_path / "holed.mcap"
+    _copy(recording, holed, {}, drop_seqs=range(20, 25))
+    s = json.loads(_report(holed, "--json").stdout)["samples"]
+    assert s == {key: {"recorded": counts["recorded"] - 5, "missing": 5}}
+    assert f"{key}: {counts['recorded'] - 5} recorded, 5 missing" in _report(holed).stdout
 
 
 def _report(path, *flags: str) -> subprocess.CompletedProcess[str]:

@@ -6,8 +6,11 @@ up to its last complete chunk). The summary: cycles; misses as the controller co
 cut short, which has none) and, as a diagnostic beside them, the cycles the gateway's own
 deadline judged late, by class; the gateway's reply latency (request read to reply
 written) p50/p99/p99.9/max (ms); correction statistics (per axis, mm and degrees, in the
-ALTER frame); standoff error RMS/max (mm, all cycles and after the first second of ALTER).
-With ``--out`` it writes ``latency_histogram.png`` and ``standoff_and_corrections.png``.
+ALTER frame); standoff error RMS/max (mm, all cycles and after the first second of ALTER);
+per sensor key, the samples recorded and the ``seq`` numbers missing between them (samples
+the gateway never checked: overwritten in its Zenoh queue by a loop that far behind, or
+lost on the way; or rejected and not recorded, ``samples_rejected_unrecorded``). With
+``--out`` it writes ``latency_histogram.png`` and ``standoff_and_corrections.png``.
 
 Exit codes: 0 report written, 1 the file holds no gateway cycles or is damaged (a chunk
 that does not decompress, a record length beyond the file), 2 bad usage or a file that is
@@ -64,7 +67,14 @@ def summarise(path: Path) -> tuple[dict[str, Any], dict[str, list]]:
     from valter.recording import read_recording
 
     rec = read_recording(
-        path, topics=["/gateway/cycle", "/gateway/correction", "/alter/start", "/gateway/summary"]
+        path,
+        topics=[
+            "/gateway/cycle",
+            "/gateway/correction",
+            "/alter/start",
+            "/gateway/summary",
+            "/sensor",
+        ],
     )
     cycles = rec.topic("/gateway/cycle")
     summaries = rec.topic("/gateway/summary")
@@ -124,6 +134,7 @@ def summarise(path: Path) -> tuple[dict[str, Any], dict[str, list]]:
         "standoff_max_mm": _peak(all_err),
         "standoff_rms_mm_settled": _rms(settled),
         "standoff_max_mm_settled": _peak(settled),
+        "samples": sample_gaps(m.data for m in rec.topic("/sensor")),
     }
     series = {
         "latency_ms": latencies,
@@ -133,6 +144,23 @@ def summarise(path: Path) -> tuple[dict[str, Any], dict[str, list]]:
         "total": totals,
     }
     return summary, series
+
+
+def sample_gaps(records) -> dict[str, dict[str, int]]:
+    """Per sensor key of the recorded samples (``/sensor`` records: key, payload), how many
+    distinct ``seq`` numbers were recorded and how many are missing between the lowest and
+    the highest (a probe restarted from a lower ``seq`` overlaps, and hides gaps)."""
+    seqs: dict[str, set[int]] = {}
+    for record in records:
+        payload = record.get("payload")
+        seq = payload.get("seq") if isinstance(payload, dict) else None
+        if isinstance(seq, int) and not isinstance(seq, bool):
+            seqs.setdefault(record.get("key", "?"), set()).add(seq)
+    out = {}
+    for key, found in sorted(seqs.items()):
+        missing = max(found) - min(found) + 1 - len(found)
+        out[key] = {"recorded": len(found), "missing": missing}
+    return out
 
 
 def plot(series: dict[str, list], out: Path) -> list[Path]:
@@ -231,6 +259,8 @@ def run(args: argparse.Namespace) -> int:
             f"               {axis:4}  {c['change_rms']!s:>10}  {c['change_max']!s:>10}  "
             f"{c['total_max']!s:>9}"
         )
+    for key, n in s["samples"].items():
+        print(f"samples        {key}: {n['recorded']} recorded, {n['missing']} missing (seq gaps)")
     for p in s.get("plots", []):
         print(f"wrote          {p}")
     return 0
