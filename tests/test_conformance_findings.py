@@ -207,7 +207,10 @@ def _timed_out(role, case: str):
     ``stalled``, this machine stalled from boundary 16 on and the suite sent no reply to
     requests 16-19; ``late_requests``, requests 16-19 reached the line 40 ms after their
     boundaries (a starved controller); ``miscount``, every reply was on the line in time;
-    ``unflagged``, as ``miscount`` but no request carried REPLY_MISSED."""
+    ``unflagged``, as ``miscount`` but no request carried REPLY_MISSED; ``last_miscount``,
+    this machine stalled over boundaries 16-17 (no reply to requests 16 and 17) and the
+    reply due at boundary 20 was on time; ``went_on``, as ``miscount`` with a session after
+    it (the program did not stop)."""
     from valter.conformance.as_controller import READY_JOINTS, READY_LOCATION
     from valter.conformance.host_records import Session
     from valter.conformance.line import Tx
@@ -224,24 +227,31 @@ def _timed_out(role, case: str):
         status = Status.MOVING | (Status.REPLY_MISSED if missed else 0)
         s.requests.append((CycleRequest(i, status), first, first + 18 * tb))
         s.reads.append((first, first))
-        if not (case == "stalled" and i >= 16):
+        unanswered = (case == "stalled" and i >= 16) or (case == "last_miscount" and i in (16, 17))
+        if not unanswered:
             s.reply_end[i] = Tx(first + 40 * tb)
     end = t0 + 20 * t + 0.001
     s.errors.append((Error(20, ErrorCode.REPLY_TIMEOUT, 4), end))
     s.end, s.t_end, s.final_report = AlterEnd(19, EndReason.ERROR), end, True
-    if case == "stalled":
-        role.stalls._ring.append(Stall(int((t0 + 16 * t + 0.002) * 1e9), int((end + 0.3) * 1e9)))
+    stall_end = {"stalled": end + 0.3, "last_miscount": t0 + 17.9 * t}.get(case)
+    if stall_end is not None:
+        role.stalls._ring.append(Stall(int((t0 + 16 * t + 0.002) * 1e9), int(stall_end * 1e9)))
     role.sessions.append(s)
+    if case == "went_on":
+        role.sessions.append(Session(1, "clean", s.start, t_start=end + 0.1))
 
 
-@pytest.mark.parametrize("case", ["stalled", "late_requests", "miscount", "unflagged"])
+@pytest.mark.parametrize(
+    "case", ["stalled", "late_requests", "miscount", "unflagged", "last_miscount", "went_on"]
+)
 def test_a_time_out_is_judged_by_whose_misses_led_to_it(tmp_path, case):
     """conformance.md section 2: when this machine stalls long enough for the controller to
     time out during a clean session, SES-4 and SES-2 are STALLED (the sessions after it
     never run: NOT-RUN), not FAIL. When the misses were the controller's (its requests
     late, or on-time replies counted as missed), CYC-3 fails on them and the time-out,
-    which CYC-5 demands, fails no other check; a time-out without the misses flagged
-    (CYC-4) fails SES-4."""
+    which CYC-5 demands, fails no other check, and its last miss (which no request carries)
+    counts for CYC-3 too; a time-out without the misses flagged (CYC-4), or after which the
+    program went on, fails SES-4."""
     from valter.conformance.as_host import HostRole
 
     line = Line(38400, pty_link=tmp_path / "l")
@@ -254,8 +264,9 @@ def test_a_time_out_is_judged_by_whose_misses_led_to_it(tmp_path, case):
         line.close()
     got = {r.check: r for r in role.report.results}
     failed = {r.check for r in role.report.failures()}
-    if case == "unflagged":
-        assert "alter_end" in failed and "REPLY_MISSED" in got["alter_end"].detail
+    if case in ("unflagged", "went_on"):
+        why = "did not carry REPLY_MISSED" if case == "unflagged" else "the program went on"
+        assert "alter_end" in failed and why in got["alter_end"].detail, got["alter_end"]
         return
     assert got["timeout"].verdict is Verdict.NOT_RUN  # the program stopped
     assert "the program stopped" in got["timeout"].detail
@@ -267,7 +278,8 @@ def test_a_time_out_is_judged_by_whose_misses_led_to_it(tmp_path, case):
         return
     cause = "request_late" if case == "late_requests" else "controller"
     assert failed == ({"no_miss", "request_grid"} if case == "late_requests" else {"no_miss"})
-    assert f"3 {cause}" in got["no_miss"].detail, got["no_miss"].detail
+    blamed = 1 if case == "last_miscount" else 4  # the time-out's own boundary included
+    assert f"{blamed} {cause}" in got["no_miss"].detail, got["no_miss"].detail
     assert got["alter_end"].verdict is Verdict.PASS and "see CYC-3" in got["alter_end"].detail
     assert got["sessions"].verdict is Verdict.NOT_RUN, got["sessions"]
     assert f"not all this machine's ({cause}" in got["sessions"].detail

@@ -26,20 +26,20 @@ class EndVerdicts:
 
     def _judge_time_out(self, s: Session, tag: str, misses: list[int]) -> None:
         """A clean session the controller ended by its time-out (CYC-5, SES-6), which stops
-        the program. When every miss that led to it was this machine's (a stall, the
-        suite's reply late), SES-4 and SES-2 are STALLED; when some were the controller's,
-        CYC-3 fails on them and the end broke no rule of SES-4 (no ALTOFF ended the
-        session), so long as each request before it carried REPLY_MISSED (CYC-4) and the
-        report followed (SES-6)."""
-        causes = sorted({self._miss_cause(s, i, tag, self.line.byte_s)[0] for i in misses})
+        the program. A time-out of the wrong shape (:meth:`_time_out_wrong`) fails SES-4.
+        Else, when every miss that led to it was this machine's (a stall, the suite's reply
+        late), SES-4 and SES-2 are STALLED; when some were the controller's, CYC-3 fails on
+        them and the end broke no rule of SES-4 (no ALTOFF ended the session). The last
+        miss, at the boundary after the last request, has no request to carry it: its cause
+        goes to CYC-3 here (``final_miss``)."""
+        byte_s = self.line.byte_s
+        causes = sorted({self._miss_cause(s, i, tag, byte_s)[0] for i in misses})
         said = f"{tag} ended by REPLY_TIMEOUT after {len(misses)} misses"
-        flagged = all(s.requests[i][0].status & Status.REPLY_MISSED for i in misses[:-1])
-        if not misses or not flagged or not s.final_report:
-            self.problems["alter_end"].append(
-                f"{said}, but not every request before it carried REPLY_MISSED (CYC-4) or no "
-                "report followed (SES-6)"
-            )
+        wrong = self._time_out_wrong(s, misses)
+        if wrong:
+            self.problems["alter_end"].append(f"{said}, not as CYC-5 says: {wrong}")
             return
+        s.final_miss = self._miss_cause(s, misses[-1], tag, byte_s)
         if set(causes) <= set(SUITES_CAUSES):
             s.spoiled = f"{said} this machine caused ({', '.join(causes)})"
             self.excused["alter_end"].append(s.spoiled)
@@ -47,6 +47,30 @@ class EndVerdicts:
             s.stopped = f"{said}, not all this machine's ({', '.join(causes)}: see CYC-3)"
             self.noted["alter_end"].append(s.stopped)
         self.stop_reason = f"the program stopped: {s.spoiled or s.stopped}"
+
+    def _time_out_wrong(self, s: Session, misses: list[int]) -> str:
+        """What in the time-out that ended ``s`` is not CYC-5's ("" when nothing): not
+        timeout_cycles + 1 consecutive misses after the first reply was due, the requests
+        before the last one not all flagged REPLY_MISSED (CYC-4), or the one before them
+        flagged too (a miss more tolerated), a REPLY_TIMEOUT arg other than
+        timeout_cycles + 1, no report after ALTER_END (SES-6), the program going on."""
+        n, lead, tmo = len(s.requests), s.start.reply_lead, s.start.timeout_cycles
+        flagged = [bool(r.status & Status.REPLY_MISSED) for r, _, _ in s.requests]
+        wrong = []
+        if len(misses) != tmo + 1:
+            wrong.append(f"{len(misses)} boundaries could miss, not {tmo + 1}")
+        if not all(flagged[i] for i in misses[:-1]):
+            wrong.append("a request before it did not carry REPLY_MISSED")
+        if n - tmo - 1 >= lead and flagged[n - tmo - 1]:
+            wrong.append(f"request {n - tmo} carried REPLY_MISSED too: {tmo + 1} misses tolerated")
+        args = [e.arg for e, _ in s.errors if e.code is ErrorCode.REPLY_TIMEOUT]
+        if args != [tmo + 1]:
+            wrong.append(f"REPLY_TIMEOUT args {args}, not [{tmo + 1}]")
+        if not s.final_report:
+            wrong.append("no report after ALTER_END")
+        if s is not self.sessions[-1]:
+            wrong.append("the program went on")
+        return "; ".join(wrong)
 
     def _judge_end(self, s: Session, tag: str) -> None:
         if s.end is None:

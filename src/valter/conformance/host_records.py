@@ -36,6 +36,8 @@ class Session:
     spoiled: str = ""
     #: why a time-out with misses the controller caused (CYC-3) ended this session ("": none)
     stopped: str = ""
+    #: the cause and text of such a time-out's last miss, which no request carries
+    final_miss: tuple[str, str] | None = None
 
     @property
     def cycle_s(self) -> float:

@@ -63,6 +63,8 @@ class SessionVerdicts:
             self._judge_order(s, tag)
             self._judge_first_cycle(s, tag, timing)
             self._judge_grid(s, tag, timing)
+            if s.final_miss is not None:  # a time-out's last miss (host_ends)
+                timing.missed.append(s.final_miss)
         self._judge_probes()
         self._judge_timeout()
         self._session_verdicts()
