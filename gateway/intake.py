@@ -11,8 +11,9 @@ range, time stamp).
 Samples are queued as they are polled from Zenoh. The loop polls, checks and records them
 between requests (:meth:`SampleIntake.drain`, in the slack), never on the reply path: in
 wall-clock mode a request only tests the freshness of the latest valid sample
-(:meth:`SampleIntake.latest_valid`), so every sample is checked, counted and recorded
-once, and no sample, however many arrive, makes a reply wait. Samples on keys
+(:meth:`SampleIntake.latest_valid`), so every sample taken from Zenoh is checked, counted
+and recorded once (a loop a whole Zenoh queue behind loses the oldest there, unseen:
+gateway.telemetry), and no sample, however many arrive, makes a reply wait. Samples on keys
 the gateway does not accept never reach this queue (the subscription names the configured
 sources); :meth:`SampleIntake.count_foreign` counts what a watching subscription saw of
 them, per source, in the slack.
@@ -25,7 +26,7 @@ reaches such a sample it is neither checked nor recorded again (at most
 
 Recording: every accepted sample (the replay needs them), and a bounded sample of the
 rejected ones (:data:`REJECTED_RECORD_RATE` per second, :data:`REJECTED_RECORD_BURST` at
-once); the counts cover them all. A sample checked ahead is recorded then, before the
+once); the counts cover all it took. A sample checked ahead is recorded then, before the
 older ones of the backlog.
 """
 

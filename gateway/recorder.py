@@ -25,7 +25,9 @@ Topics, each message a JSON object (schemas below, or the bus payload's own):
   docs/foxglove/valter-layout.json (``valter view RUN.mcap --out`` adds the work piece).
 
 ``/sensor`` holds every accepted sample and a bounded sample of the rejected ones
-(:mod:`gateway.intake`); the counts of all of them are in the summary.
+(:mod:`gateway.intake`); the counts of all of them are in the summary. Samples Zenoh's
+queue overwrote before the loop took them (gateway.telemetry) are in neither: ``valter
+report`` counts them as gaps in the recorded ``seq``.
 
 Chunks are closed only by the loop's chunk check (:meth:`GatewayRecorder.flush_if_due`,
 slack work after each reply, or at the sample tick while no replies flow), when the

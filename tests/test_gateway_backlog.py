@@ -1,8 +1,8 @@
 """A backlog of samples, written from docs/gateway.md ("Sample choice"): while it is
 checked oldest first, each slice also checks the newest sample of each source ahead of it,
-so the requests are served fresh samples; every sample is still checked, counted and
-recorded once. Driven in-process like tests/test_gateway_sample_feed.py, with a fake
-Zenoh FIFO (and the ring of one beside it) holding 300 samples 100-400 ms old."""
+so the requests are served fresh samples; every sample the loop takes is still checked,
+counted and recorded once. Driven in-process like tests/test_gateway_sample_feed.py, with
+a fake Zenoh queue (and the ring of one beside it) holding 300 samples 100-400 ms old."""
 
 from __future__ import annotations
 
@@ -28,7 +28,7 @@ def _message(seq: int, age_ms: float) -> SensorMessage:
 
 
 class Backlogged:
-    """Zenoh's FIFO on one source with a backlog, and the ring of one beside it (what
+    """Zenoh's queue on one source with a backlog, and the ring of one beside it (what
     Telemetry.poll and Telemetry.newest return): ``arrive`` adds a fresh sample to both."""
 
     def __init__(self, old: int) -> None:

@@ -156,3 +156,17 @@ def test_report_refuses_what_is_not_a_recording(tmp_path):
         capture_output=True, text=True, timeout=60,
     )  # fmt: skip
     assert run.returncode == 2 and "not an MCAP file" in run.stderr
+
+
+def test_a_refused_sample_names_no_seq_the_count_believes():
+    """A refused sample (a forged one among them) may carry any ``seq``: only the accepted
+    ones are counted."""
+    from valter.cli.report import sample_gaps
+
+    records = [{"key": "k", "verdict": "accepted", "payload": {"seq": n}} for n in (1, 2, 4)]
+    records += [
+        {"key": "k", "verdict": "bad_signature", "payload": {"seq": 10**12}},
+        {"key": "k", "verdict": "malformed", "payload": "{not json"},
+        {"key": "k", "verdict": "accepted", "payload": {"seq": True}},
+    ]
+    assert sample_gaps(records) == {"k": {"recorded": 3, "missing": 1}}

@@ -7,9 +7,9 @@ cut short, which has none) and, as a diagnostic beside them, the cycles the gate
 deadline judged late, by class; the gateway's reply latency (request read to reply
 written) p50/p99/p99.9/max (ms); correction statistics (per axis, mm and degrees, in the
 ALTER frame); standoff error RMS/max (mm, all cycles and after the first second of ALTER);
-per sensor key, the samples recorded and the ``seq`` numbers missing between them (samples
-the gateway never checked: overwritten in its Zenoh queue by a loop that far behind, or
-lost on the way; or rejected and not recorded, ``samples_rejected_unrecorded``). With
+per sensor key, the accepted samples recorded and the ``seq`` numbers missing between them
+(samples the gateway did not accept: overwritten in its Zenoh queue by a loop that far
+behind, lost on the way, or rejected: ``samples_rejected`` counts those). With
 ``--out`` it writes ``latency_histogram.png`` and ``standoff_and_corrections.png``.
 
 Exit codes: 0 report written, 1 the file holds no gateway cycles or is damaged (a chunk
@@ -147,11 +147,15 @@ def summarise(path: Path) -> tuple[dict[str, Any], dict[str, list]]:
 
 
 def sample_gaps(records) -> dict[str, dict[str, int]]:
-    """Per sensor key of the recorded samples (``/sensor`` records: key, payload), how many
-    distinct ``seq`` numbers were recorded and how many are missing between the lowest and
-    the highest (a probe restarted from a lower ``seq`` overlaps, and hides gaps)."""
+    """Per sensor key of the accepted samples recorded (``/sensor`` records: key, verdict,
+    payload; a refused sample, a forged one included, may name any ``seq``), how many
+    distinct ``seq`` numbers there are and how many are missing between the lowest and the
+    highest (a probe restarted from a lower ``seq`` overlaps: its gaps and samples are
+    undercounted)."""
     seqs: dict[str, set[int]] = {}
     for record in records:
+        if record.get("verdict") != "accepted":  # a forged or refused one names any seq
+            continue
         payload = record.get("payload")
         seq = payload.get("seq") if isinstance(payload, dict) else None
         if isinstance(seq, int) and not isinstance(seq, bool):
