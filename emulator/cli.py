@@ -20,6 +20,7 @@ import argparse
 import sys
 from collections.abc import Sequence
 
+from emulator.faults import LineFaultRates
 from emulator.offset import AlterLimits
 from emulator.options import EmulatorOptions
 from valter.argv import OneLineParser, add_field, join_negative_vectors
@@ -212,20 +213,10 @@ def build_parser() -> argparse.ArgumentParser:
 
     faults = parser.add_argument_group("fault injection (see below)")
     add_field(faults, "--fault-seed", Int(), "random seed", default=0, metavar="SEED")
-    for name, what in (
-        ("drop", "dropped"),
-        ("corrupt", "corrupted"),
-        ("duplicate", "duplicated"),
-        ("delay", "delayed"),
-    ):
-        add_field(
-            faults,
-            f"--{name}-rate",
-            Float(0.0, 1.0),
-            f"probability that a written frame is {what}",
-            default=0.0,
-            metavar="P",
-        )
+    rates = {plan.name: plan for plan in fields_of(LineFaultRates)}
+    for name in ("drop", "corrupt", "duplicate", "delay"):
+        plan = rates[name]
+        add_field(faults, f"--{name}-rate", plan.kind, plan.doc, default=plan.default, metavar="P")
     add_field(
         faults,
         "--delay-ms",

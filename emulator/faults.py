@@ -64,10 +64,10 @@ class LineFaultRates(Record):
 
     SCHEMA = "line fault rates"
 
-    drop: float = spec(_RATE, "probability that a frame never reaches the line", default=0.0)
-    corrupt: float = spec(_RATE, "probability that one bit of a frame flips", default=0.0)
-    duplicate: float = spec(_RATE, "probability that a frame is written twice", default=0.0)
-    delay: float = spec(_RATE, "probability that a frame is held delay_s", default=0.0)
+    drop: float = spec(_RATE, "probability that a written frame is dropped", default=0.0)
+    corrupt: float = spec(_RATE, "probability that a written frame is corrupted", default=0.0)
+    duplicate: float = spec(_RATE, "probability that a written frame is duplicated", default=0.0)
+    delay: float = spec(_RATE, "probability that a written frame is delayed", default=0.0)
     delay_s: float = spec(Float(0.0, 60.0, "s"), "how long a delayed frame is held", default=0.05)
 
     @property

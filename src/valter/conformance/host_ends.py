@@ -32,14 +32,14 @@ class EndVerdicts:
         them and the end broke no rule of SES-4 (no ALTOFF ended the session). The last
         miss, at the boundary after the last request, has no request to carry it: its cause
         goes to CYC-3 here (``final_miss``)."""
-        byte_s = self.line.byte_s
-        causes = sorted({self._miss_cause(s, i, tag, byte_s)[0] for i in misses})
         said = f"{tag} ended by REPLY_TIMEOUT after {len(misses)} misses"
         wrong = self._time_out_wrong(s, misses)
         if wrong:
             self.problems["alter_end"].append(f"{said}, not as CYC-5 says: {wrong}")
             return
-        s.final_miss = self._miss_cause(s, misses[-1], tag, byte_s)
+        found = [self._miss_cause(s, i, tag, self.line.byte_s) for i in misses]
+        causes = sorted({cause for cause, _ in found})
+        s.final_miss = found[-1]
         if set(causes) <= set(SUITES_CAUSES):
             s.spoiled = f"{said} this machine caused ({', '.join(causes)})"
             self.excused["alter_end"].append(s.spoiled)
