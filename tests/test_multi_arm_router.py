@@ -41,6 +41,19 @@ def start(argv: list[str], log: Path, stdout=None) -> subprocess.Popen:
     )  # fmt: skip
 
 
+def first_line(log: Path, proc: subprocess.Popen, timeout_s: float = 60.0) -> dict:
+    """The first JSON line a process wrote to ``log`` (its stdout, kept whole for the
+    failure report), waiting while it runs."""
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        text = log.read_text() if log.exists() else ""
+        if "\n" in text:
+            return json.loads(text.split("\n", 1)[0])
+        assert proc.poll() is None, log.with_suffix(".err").read_text()
+        time.sleep(0.05)
+    raise AssertionError(f"{log.name}: no first line in {timeout_s:g} s")
+
+
 @dataclass
 class Network:
     """A running router and, per Zenoh user, a client config file; per role, the extra
@@ -168,11 +181,11 @@ def test_two_arms_scan_at_once_through_the_router_and_neither_takes_the_others_s
                  "--program", str(program), "--execute", scan.name, f"--tool={tool}",
                  "--robot", arm, "--exit-when-done", "--json-events",
                  "--zenoh-config", str(cfg["emulator"])],
-                tmp_path / f"{arm}-emulator.log", stdout=subprocess.PIPE,
+                tmp_path / f"{arm}-emulator.log",
             )  # fmt: skip
             procs.append(emu)
             emulators[arm] = emu
-            info = json.loads(emu.stdout.readline())
+            info = first_line(tmp_path / f"{arm}-emulator.log", emu)
             procs.append(start(
                 [str(BIN / "valter-sensor-ultrasound"), "--robot", arm, "--id", SENSOR[1],
                  "--trigger", "truth", "--workpiece", workpiece,
@@ -236,11 +249,14 @@ def test_two_arms_scan_at_once_through_the_router_and_neither_takes_the_others_s
     assert [r["zid"] for r in routers] == [router_counts[0]["zid"]]
     assert routers[0]["refused"]["acl_denied"] >= router_counts[0]["refused"]["acl_denied"]
     for arm, summary in summaries.items():
-        if summary["misses"]:  # lockstep: a reply the emulator waited 2 s for; the logs say why
+        if summary["misses"]:  # lockstep: a reply late in virtual time, or none in the grace
+            events = (tmp_path / f"{arm}-emulator.log").read_text().splitlines()
             logs = "\n".join(
-                f"--- {p.name}\n{p.read_text(errors='replace')[-3000:]}"
-                for p in sorted(tmp_path.glob(f"{arm}-*.err"))
-            )
+                [f"--- {p.name}\n{p.read_text(errors='replace')[-3000:]}"
+                 for p in sorted(tmp_path.glob(f"{arm}-*.err"))]
+                + ["--- the emulator's events (late_reply, reply_missed say which cycle)",
+                   *events[-60:]]
+            )  # fmt: skip
             pytest.fail(f"{arm}: {summary['misses']} missed\n{json.dumps(summary)}\n{logs}")
         assert summary["cycles"] > 100, (arm, summary)
         # each gateway corrected its own 3 mm offset from its own probe
