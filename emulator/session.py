@@ -36,7 +36,6 @@ locations.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable
 from typing import Any
 
@@ -64,8 +63,8 @@ from valter.protocol import (
     MessageReceived,
 )
 from valter.protocol.alter_session import AlterSession, Cycles
+from valter.protocol.arrivals import LockstepArrivals, ReceiveTimes
 from valter.protocol.link import FrameRejected
-from valter.protocol.timing import ReceiveTimes
 
 
 class ControllerSession(HostInput, AlterBounds, LineAccess):
@@ -105,7 +104,9 @@ class ControllerSession(HostInput, AlterBounds, LineAccess):
         #: how late (s) the process started the cycle being run (wall clock; 0 in lockstep)
         self.started_late_s = 0.0
         self._ended: AlterSession | None = None  # the last session, for replies in flight
-        self._received = ReceiveTimes(receive_baud) if receive_baud is not None else None
+        self._received: ReceiveTimes | LockstepArrivals | None = None
+        if receive_baud is not None:
+            self._received = (LockstepArrivals if lockstep else ReceiveTimes)(receive_baud)
         self.lockstep = lockstep
         self._after_request: list[bytes] = []
         self._feedback_index = 0
@@ -122,12 +123,16 @@ class ControllerSession(HostInput, AlterBounds, LineAccess):
     def on_bytes(self, data: bytes, now: float) -> None:
         """Feed bytes read from the serial line (read at ``now``)."""
         received = self._received
-        if received is not None:
-            not_before = self.link.line.free_at if self.lockstep else -math.inf
-            received.feed(len(data), now, not_before)
+        if type(received) is ReceiveTimes:
+            received.feed(len(data), now)
         for event in self.link.receive(data, now):
             if type(event) is MessageReceived:
-                arrival = now if received is None else max(now, received.arrival(event.end))
+                if received is None:
+                    arrival = now
+                elif type(received) is ReceiveTimes:
+                    arrival = max(now, received.arrival(event.end))
+                else:  # lockstep: data messages only, after the controller's latest one
+                    arrival = received.arrival(len(event.payload), now, self.link.data_cleared)
                 self._on_message(event.payload, now, arrival)
             elif isinstance(event, LinkUp):
                 self.counters.link_ups += 1

@@ -142,7 +142,12 @@ def build(options: EmulatorOptions) -> Emulator:
         raise
     session = ControllerSession(
         controller,
-        Link(rep_timeout=line.rep_timeout_s, ack_delay=line.ack_delay_s, baud=options.baud),
+        Link(
+            rep_timeout=line.rep_timeout_s,
+            ack_delay=line.ack_delay_s,
+            baud=options.baud,
+            control_on_line=not options.lockstep,
+        ),
         reply_lead=line.reply_lead,
         feedback_joints=options.feedback_joints,
         on_cycle=truth.publish if truth is not None else None,

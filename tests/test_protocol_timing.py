@@ -7,13 +7,14 @@ from pathlib import Path
 
 import pytest
 
-from valter.protocol import timing_tables
+from valter.protocol import Link, link_up, timing_tables
+from valter.protocol.arrivals import LockstepArrivals, ReceiveTimes
+from valter.protocol.ddcmp import rep
 from valter.protocol.timing import (
     BAUD_RATES,
     CONTROLLER_GUARD_S,
     HOST_MARGIN_S,
     LineModel,
-    ReceiveTimes,
     budget,
     check_fits,
     first_request_cycle,
@@ -93,12 +94,45 @@ def test_received_bytes_are_not_charged_the_wire_time_twice() -> None:
     assert rx.arrival(21) == pytest.approx(1.0 + 20 * tb)
     rx.feed(8, now=1.0)  # read together: behind the first 21 bytes
     assert rx.arrival(29) == pytest.approx(1.0 + 28 * tb)
-    rx.feed(8, now=2.0, not_before=2.5)  # lockstep: not before our last byte arrived
-    assert rx.arrival(37) == pytest.approx(2.5 + 8 * tb)
     paced = ReceiveTimes(9600)  # a paced writer's bytes read as they come: when read
     for i in range(21):
         paced.feed(1, now=3.0 + (i + 1) * tb)
     assert paced.arrival(21) == pytest.approx(3.0 + 21 * tb)
+
+
+def test_in_lockstep_only_data_messages_take_line_time() -> None:
+    # TIM-10, lockstep: a data message of p payload bytes read at virtual time t ends at
+    # max(t, e + tb, s + tb) + (p + 10 - 1) tb; control frames are not charged at all
+    tb = 10 / 19200
+    rx = LockstepArrivals(19200)
+    s = 1.0099  # the last byte of our latest request reaches the host
+    assert rx.arrival(11, now=1.0, not_before=s) == pytest.approx(s + 21 * tb)
+    # the next reply, read at the same frozen virtual time, queues behind the first
+    assert rx.arrival(11, now=1.0, not_before=s) == pytest.approx(s + 42 * tb)
+    # a later request: its reply starts after it, whatever came before
+    assert rx.arrival(11, now=1.028, not_before=1.0379) == pytest.approx(1.0379 + 21 * tb)
+
+
+def test_in_lockstep_the_controllers_control_frames_hold_no_line_time() -> None:
+    # TIM-10, lockstep: control frames take no line time in either direction, so the ACK
+    # a host's REP draws does not hold back the next request; a data message does
+    tb = 10 / 19200
+    ctl, host = Link(baud=19200, control_on_line=False), Link(baud=19200)
+    link_up(ctl, host)
+    ctl.data_to_send()
+    ctl.send(bytes(9), 1.0)  # a 19-byte CYCLE_REQUEST frame
+    assert ctl.line.free_at == ctl.data_cleared == pytest.approx(1.0 + 19 * tb)
+    host.receive(ctl.data_to_send(), 1.0)
+    ctl.receive(rep(0).encode() * 3, 1.001)  # three REPs: each answered
+    assert ctl.data_to_send()
+    assert ctl.line.free_at == pytest.approx(1.0 + 19 * tb)
+    ctl.send(bytes(9), 1.028)
+    assert ctl.data_cleared == pytest.approx(1.028 + 19 * tb)
+    charged = Link(baud=19200)  # a wall-clock controller: the ACKs hold the line
+    link_up(charged, Link(baud=19200))
+    charged.data_to_send()
+    charged.receive(rep(0).encode() * 3, 1.0)
+    assert charged.line.free_at == pytest.approx(1.0 + 24 * tb)
 
 
 def test_a_host_meeting_the_deadline_has_the_stated_margin() -> None:  # TIM-4

@@ -76,7 +76,9 @@ class Link(LinkTransmitter):
     ``max_data``: longest data message accepted (bytes);
     ``baud``: the line's rate, for the line model (TIM-1) that times the REP timer from
     the moment the oldest unacknowledged message has left the line (LNK-14); None: bytes
-    leave at once (an unpaced link, the link vectors).
+    leave at once (an unpaced link, the link vectors);
+    ``control_on_line``: control frames (STRT, STACK, ACK, NAK, REP) hold the modelled line
+    like data frames; False in lockstep, where only data messages take line time (TIM-10).
 
     This class starts and stops the link and takes what is received (start-up, data,
     ACK, NAK, REP); the sending half, with the window and the timers, is
@@ -92,6 +94,7 @@ class Link(LinkTransmitter):
         window: int = 8,
         max_data: int = 512,
         baud: int | None = None,
+        control_on_line: bool = True,
     ) -> None:
         for name, value in (("rep_timeout", rep_timeout), ("start_timeout", start_timeout)):
             if not value > 0:
@@ -106,6 +109,7 @@ class Link(LinkTransmitter):
         self.window = window
         self.framer = Framer(max_data=max_data)
         self.line = LineModel(baud)
+        self.control_on_line = control_on_line
         self.counters = LinkCounters()
         self.state = LinkState.HALTED
         self._out = bytearray()

@@ -6,6 +6,7 @@ oldest unacknowledged message left the line (LNK-14)."""
 
 from __future__ import annotations
 
+import math
 from collections import deque
 
 from valter.protocol.ddcmp import MAX_COUNT, ack, encode_data, rep, stack, strt
@@ -32,6 +33,7 @@ class LinkTransmitter:
     ack_delay: float
     window: int
     line: LineModel
+    control_on_line: bool
     counters: LinkCounters
     state: LinkState
     _out: bytearray
@@ -39,6 +41,9 @@ class LinkTransmitter:
     #: s on the link's clock), if it knows: an ACK falling due less than its wire time
     #: before it is held for it (LNK-11's MAY); sending any data message clears it
     data_due: float | None
+    #: when the last byte of the latest data frame sent (a retransmission too) leaves the
+    #: line (s on the link's clock; -inf before any): what a lockstep reader times from
+    data_cleared: float
 
     @property
     def outstanding(self) -> int:
@@ -77,17 +82,21 @@ class LinkTransmitter:
         self._timer: float | None = None
         self._ack_due: float | None = None
         self.data_due = None
+        self.data_cleared = -math.inf
         self._reps = 0
 
-    def _emit(self, frame: bytes, now: float) -> float:
-        """Write ``frame``; returns when its last byte leaves the line (TIM-1)."""
+    def _emit(self, frame: bytes, now: float, *, data: bool = False) -> float:
+        """Write ``frame``; returns when its last byte leaves the line (TIM-1). A control
+        frame does not hold the modelled line unless :attr:`control_on_line`."""
         self._out += frame
         self.counters.frames_sent += 1
-        return self.line.send(len(frame), now)
+        if data or self.control_on_line:
+            return self.line.send(len(frame), now)
+        return self.line.start(now) + len(frame) * self.line.tb
 
     def _transmit(self, num: int, now: float) -> None:
         frame = encode_data(num, self._r, self._unacked[num])
-        self._cleared[num] = self._emit(frame, now)
+        self._cleared[num] = self.data_cleared = self._emit(frame, now, data=True)
         self._ack_due = self.data_due = None  # the data message carries the acknowledgement
 
     def _rep_from_oldest(self) -> None:

@@ -3,16 +3,16 @@
 RS-232 asynchronous 8N1 carries 10 bits per byte, so a byte takes ``tb = 10 / baud``
 seconds. :class:`LineModel` is one direction of the line (TIM-1): frames leave in the order
 queued, one byte every ``tb``; both roles use it (the link for its REP timer, LNK-14; the
-controller for first_cycle, TIM-6, and for the arrival time of the bytes it reads,
-TIM-10). :func:`budget` gives the per-rate figures (wire times, reply lead, host deadline,
-timers, default time-out tolerance); :mod:`valter.protocol.timing_tables` renders the
-spec's tables from them. All times are in seconds unless a name ends in ``_ms``.
+controller for first_cycle, TIM-6; the arrival of what it reads, TIM-10, is
+:mod:`valter.protocol.arrivals`). :func:`budget` gives the per-rate figures (wire times,
+reply lead, host deadline, timers, default time-out tolerance);
+:mod:`valter.protocol.timing_tables` renders the spec's tables from them. All times are
+in seconds unless a name ends in ``_ms``.
 """
 
 from __future__ import annotations
 
 import math
-from collections import deque
 from dataclasses import dataclass
 
 #: the names the package :mod:`valter.protocol` re-exports
@@ -96,43 +96,6 @@ class LineModel:
 
     def reset(self) -> None:
         self.free_at = -math.inf
-
-
-class ReceiveTimes:
-    """The arrival time of each byte read from a line the reader cannot see (TIM-10).
-
-    ``feed(n, now, not_before)``: ``n`` bytes were read at ``now``. A byte is handed over
-    once its last bit has crossed the line (PHY-4), so the first of them completed no later
-    than ``now``: it is taken as completing at ``now``, or one byte time after the previous
-    byte (or after ``not_before``, in lockstep the arrival of the last byte this side sent)
-    where that is later; each further byte completes one byte time after the one before.
-    A paced writer's bytes, read as they come, therefore arrive when they are read (the
-    wire time is not counted twice); an unpaced writer's frame, read at once, is stretched
-    to line speed. ``arrival(end)`` is the time the byte before stream offset ``end``
-    (bytes counted since the start) arrived."""
-
-    def __init__(self, baud: int | None) -> None:
-        self.tb = 0.0 if baud is None else byte_time(baud)
-        self.received = 0
-        self._last_end = -math.inf  # when the last byte fed so far completed
-        self._chunks: deque[tuple[int, float]] = deque()  # (first offset, its first byte's end)
-
-    def feed(self, nbytes: int, now: float, not_before: float = -math.inf) -> None:
-        if nbytes <= 0:
-            return
-        first_end = max(now, self._last_end + self.tb, not_before + self.tb)
-        self._last_end = first_end + (nbytes - 1) * self.tb
-        self._chunks.append((self.received, first_end))
-        self.received += nbytes
-        while len(self._chunks) > 64:
-            self._chunks.popleft()
-
-    def arrival(self, end: int) -> float:
-        """Arrival time of the last byte of a frame ending at stream offset ``end``."""
-        for first, first_end in reversed(self._chunks):
-            if first < end:
-                return first_end + (end - first - 1) * self.tb
-        return self._chunks[0][1] if self._chunks else -math.inf
 
 
 def _ceil_ms(seconds: float) -> float:
