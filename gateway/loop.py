@@ -53,7 +53,7 @@ from gateway.transport import SerialTransport
 from valter import realtime
 from valter.allocator import PeriodicTrim
 from valter.protocol import CycleRequest
-from valter.response_attribution import overlap
+from valter.stall_spans import overlap
 
 if TYPE_CHECKING:
     from valter.stall import StallMonitor

@@ -4,17 +4,18 @@ description: synthetic windows, stalls, frames and gateway times (seconds, one c
 from __future__ import annotations
 
 import pytest
+from hypothesis import given
+from hypothesis import strategies as st
 
 from valter.response_attribution import (
     HostTimes,
-    Spans,
     Window,
     attribute,
     attribute_all,
     late_run_starts,
-    overlap,
     summarize,
 )
+from valter.stall_spans import Spans, overlap
 
 MS = 1e-3
 BYTE_9600 = 10 / 9600  # 1.04 ms a byte, 8N1
@@ -257,9 +258,20 @@ def test_overlap_counts_each_instant_once():
     spans = [(0.0, 2.0), (1.0, 3.0), (5.0, 6.0)]
     assert overlap(spans, 0.5, 5.5) == pytest.approx(3.0)
     assert overlap(spans, 3.0, 5.0) == 0.0
-    fast = Spans(reversed(spans))  # sorted, and skips spans that end too early
+    fast = Spans(reversed(spans))  # merged once, in any order
     for t0, t1 in [(0.5, 5.5), (3.0, 5.0), (2.5, 5.2), (-1.0, 0.5), (5.9, 9.0)]:
         assert fast.overlap(t0, t1) == pytest.approx(overlap(spans, t0, t1))
+
+
+@given(
+    st.lists(st.tuples(st.floats(0, 100), st.floats(0, 10)), max_size=40),
+    st.floats(-5, 110),
+    st.floats(0, 60),
+)
+def test_indexed_spans_give_what_the_walk_gives(raw, t0, width):
+    spans = sorted((a, a + d) for a, d in raw)
+    got = Spans(spans).overlap(t0, t0 + width)
+    assert got == pytest.approx(overlap(spans, t0, t0 + width), abs=1e-9)
 
 
 def test_summary_over_all_cycles_and_over_those_no_stall_overlapped():
@@ -282,14 +294,20 @@ def test_summary_over_all_cycles_and_over_those_no_stall_overlapped():
 
 def test_the_suites_stalled_time_counts_a_pause_seen_on_every_cpu_once():
     """valter.conformance's verdicts excuse a miss by the stalled time in its window; a VM
-    pause that both CPUs' monitors saw is one pause, not twice its length."""
+    pause that both CPUs' monitors saw is one pause, not twice its length, while the run
+    goes on and in the judging after it (the stalls indexed once)."""
     from types import SimpleNamespace
 
-    from valter.conformance.suite import Suite
+    from valter.conformance.stall_queries import StallQueries
     from valter.stall import Stall
 
     ns = 1_000_000
     both = [Stall(10 * ns, 30 * ns, 0), Stall(11 * ns, 31 * ns, 1)]
-    monitors = SimpleNamespace(stalls_between=lambda lo, hi: both)
-    stalled = Suite.stall_time(SimpleNamespace(stalls=monitors), 0.0, 0.1)  # type: ignore[arg-type]
-    assert stalled == pytest.approx(0.021)
+    monitors = SimpleNamespace(stalls_between=lambda lo, hi: both, stalls=lambda: both)
+    suite = SimpleNamespace(stalls=monitors, _indexed=None)
+    assert StallQueries.stall_time(suite, 0.0, 0.1) == pytest.approx(0.021)  # type: ignore[arg-type]
+    with StallQueries.stalls_indexed(suite):  # type: ignore[arg-type]
+        assert suite._indexed is not None
+        assert StallQueries.stall_time(suite, 0.0, 0.1) == pytest.approx(0.021)  # type: ignore[arg-type]
+        assert StallQueries.stall_time(suite, 0.02, 0.1) == pytest.approx(0.011)  # type: ignore[arg-type]
+    assert suite._indexed is None

@@ -62,6 +62,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from valter.stall_spans import Spans
+
 #: a response longer than this (s) gets a cause (issue 9: p99 at or below 1 ms)
 LIMIT_S = 0.001
 #: the controller's own request later than this (s): a miss is "controller_late"
@@ -124,36 +126,6 @@ class Attribution:
     miss_cause: str | None
     busy_with: str = ""
     behind: str = ""  # the kind of the frame the reply waited behind, if any
-
-
-def overlap(spans: Sequence[tuple[float, float]], t0: float, t1: float, first: int = 0) -> float:
-    """Total time (s) of ``spans`` (sorted by start, may overlap each other) inside
-    [t0, t1], each instant counted once; ``first``: the index to start looking at."""
-    total, reach = 0.0, t0
-    for k in range(first, len(spans)):
-        start, end = spans[k]
-        if start >= t1:
-            break
-        lo, hi = max(start, reach), min(end, t1)
-        if hi > lo:
-            total += hi - lo
-            reach = hi
-    return total
-
-
-class Spans:
-    """Stall spans sorted by start, with an overlap query that skips the spans that end
-    too early (a 10-minute run has thousands of stalls and 150 000 cycles)."""
-
-    def __init__(self, spans: Iterable[tuple[float, float]]) -> None:
-        self.spans = sorted(spans)
-        self._starts = [a for a, _ in self.spans]
-        self._longest = max((b - a for a, b in self.spans), default=0.0)
-
-    def overlap(self, t0: float, t1: float) -> float:
-        """:func:`overlap` of the spans with [t0, t1] (s)."""
-        first = bisect.bisect_left(self._starts, t0 - self._longest)
-        return overlap(self.spans, t0, t1, first)
 
 
 def back_to_back(last: float, first: float, byte_s: float) -> bool:

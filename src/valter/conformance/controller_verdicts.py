@@ -46,6 +46,10 @@ class ControllerVerdicts:
         last byte to the reply's first and last byte, ms), misses by cause (``host_stall``:
         this machine stalled; ``controller_late``: the suite's own request went out late;
         ``host``: the host under test), limit excursions and double replies."""
+        with self.stalls_indexed():
+            return self._observe(sessions)
+
+    def _observe(self, sessions: list[Session]) -> Observed:
         lead, guard, t = self.budget.reply_lead, CONTROLLER_GUARD_S, self.cycle_s
         seen = Observed()
         first_ms, last_ms, causes = seen.first_ms, seen.last_ms, seen.causes

@@ -11,9 +11,9 @@ from valter.conformance.line import Line, Rx, Tx
 from valter.conformance.peer import Delivered, Peer
 from valter.conformance.report import CheckResult, Report, Verdict
 from valter.conformance.rules import area, checks_of, informational, rule, title
+from valter.conformance.stall_queries import StallQueries
 from valter.protocol.ddcmp import ControlFrame, ControlType
 from valter.protocol.messages import Message, MessageError, decode
-from valter.response_attribution import overlap
 from valter.stall import StallMonitor
 
 AREAS = ("link", "session", "timing")
@@ -35,7 +35,7 @@ class Received:
     chain: float = 0.0  # (valter.conformance.line.Rx.read and .chain)
 
 
-class Suite:
+class Suite(StallQueries):
     """Base of the two roles (``areas``: those whose checks run and count); a role writes
     :meth:`_run`, what follows the link's start-up."""
 
@@ -58,6 +58,7 @@ class Suite:
         self.verbose = verbose
         sys.setswitchinterval(0.0005)  # the monitor's GIL waits stay below its threshold
         self.stalls = StallMonitor(threshold_s=stall_threshold_s, period_s=0.0005)
+        self._indexed = None
         self.peer = Peer(line)
         self.inbox: list[Received] = []  # every message, in order
         self.controls: list[Rx] = []  # every control frame and framing error, in order
@@ -131,17 +132,6 @@ class Suite:
                 required = not informational(name, self.role)
                 self.check(name, area(name), None, reason, required=required)
 
-    def stalled(self, t0: float, t1: float) -> bool:
-        """Whether the stall monitor saw any stall during [t0, t1] (monotonic s)."""
-        return bool(self.stalls.stalls_between(int(t0 * 1e9), int(t1 * 1e9)))
-
-    def stall_time(self, t0: float, t1: float) -> float:
-        """How long (s) this machine was stalled during [t0, t1]: a lateness longer than
-        that is not explained by the stalls."""
-        lo, hi = int(t0 * 1e9), int(t1 * 1e9)
-        spans = [(s.start_ns / 1e9, s.end_ns / 1e9) for s in self.stalls.stalls_between(lo, hi)]
-        return overlap(spans, t0, t1)  # a pause seen by every CPU's monitor counts once
-
     def check_rate(self) -> None:
         """PHY-2: the device at the suite's rate, judged on what came (:func:`rate_note`);
         informational when it cannot be measured (an unpaced writer: its frames come
@@ -181,18 +171,6 @@ class Suite:
         """:func:`rate_note` as a clause to append to a detail ("" when there is none)."""
         note = rate_note(self.line)
         return f"; {note}" if note else ""
-
-    def own_delay(self, t0: float, first: float, read: float, chain: float) -> float:
-        """How much of the lateness of a frame from the device (``first``: the line time of
-        its first byte; ``read``, ``chain``: see :class:`Received`) this process caused
-        since ``t0`` (s): the time it was stalled before reading it, plus, when the run of
-        stamps it belongs to began with the first read after a stall, the time the line
-        model then held it behind the backlog (the bytes that waited unread during the
-        stall are stamped one after another from the moment they were read)."""
-        delay = self.stall_time(t0, read)
-        if self.stalled(chain - 0.005, chain):
-            delay += max(0.0, first - read)
-        return delay
 
     # --- traffic -------------------------------------------------------------------------
 
