@@ -19,6 +19,13 @@ from typing import Any
 from valter.children import Children
 from valter.cli.demo_scenario import ROBOT, SENSOR_USER
 
+#: lockstep: how long the gateway waits for a cycle's sample (ms). The first sample of a
+#: session takes 47-73 ms on an idle machine (later ones 1-9 ms) and took over 500 ms (the
+#: gateway's default) in a loaded CI run, whose cycle was then answered holding and moved
+#: the incidence figure from 0.27 to 0.41 degrees; still under the emulator's 2 s
+#: lockstep grace, so a late sample never becomes a miss.
+LOCKSTEP_WAIT_MS = 1500
+
 
 class Processes(Children):
     """The child processes of one run (:class:`valter.children.Children`)."""
@@ -83,6 +90,7 @@ def one_run(
     recording.unlink(missing_ok=True)
     # a name no later run uses: an orphaned gateway reopening it can never reach another pty
     link = out / f"{label}-{secrets.token_hex(4)}.pty"
+    lockstep = args.clock == "lockstep"
     with Processes(out) as procs:
         emulator = procs.start(
             f"{label}-emulator",
@@ -129,6 +137,7 @@ def one_run(
                 *_caps(scenario, ("--total-cap-mm", "mm"), ("--total-cap-deg", "deg")),
                 "--record", str(recording), "--json-summary",
                 *([] if correct else ["--no-correct"]),
+                *(["--lockstep-wait-ms", str(LOCKSTEP_WAIT_MS)] if lockstep else []),
             ],
             stdout=subprocess.PIPE,
         )  # fmt: skip
