@@ -124,7 +124,11 @@ def test_error_version_from_the_host_ends_alter(tmp_path):
         tmp_path, 38400, only=("session",), suite=("--last-session", "version")
     )
     check = next(r for r in result["results"] if r["check"] == "version_end")
-    if check["verdict"] == "not-run":  # an earlier session ended early: only if it ran late
-        assert starved_ms(emulator) > 5.0, check
+    if check["verdict"] == "not-run":
+        # an earlier session ended early: only if the emulator ran late, or this machine
+        # stalled the suite's replies (conformance.md section 2: a time-out of this
+        # machine's misses is judged STALLED, not failed)
+        stalled = [r["rule"] for r in result["results"] if r["verdict"] == "stalled"]
+        assert starved_ms(emulator) > 5.0 or stalled, (check, result["results"])
         return
     assert check["rule"] == "VER-4" and check["verdict"] == "pass", check
