@@ -25,7 +25,7 @@ from gateway.recorder import GatewayRecorder
 from gateway.records import CycleRecord
 from gateway.safety import DataWatchdog, SampleGate
 from valter.bus import CycleState, GatewayStatus
-from valter.stall import StallMonitor
+from valter.stall import StallMonitor, StallSummary
 
 log = logging.getLogger("gateway")
 
@@ -169,8 +169,19 @@ class Bookkeeping:
             "samples_accepted": gate.accepted,
             "samples_rejected": dict(gate.rejected),
             "samples_rejected_by_source": gate.log.by_source(),
-            "host_stalls": self.stall.summary().count,
+            **_stall_figures(self.stall.summary()),
             "status_queries": dict(self.telemetry.queries) if self.telemetry else {},
             "zenoh_refused": self.telemetry.refusals() if self.telemetry else {},
             **extra,
         }
+
+
+def _stall_figures(stalls: StallSummary) -> dict[str, Any]:
+    """The host stalls the gateway's own monitor saw: how many, the worst and the total
+    stalled time (ms). A test or a bench that judges the gateway's timing reads them to
+    tell a loaded machine from a slow gateway."""
+    return {
+        "host_stalls": stalls.count,
+        "host_stall_worst_ms": round(1e3 * stalls.worst_s, 3),
+        "host_stall_total_ms": round(1e3 * stalls.total_s, 3),
+    }
