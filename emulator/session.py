@@ -104,9 +104,7 @@ class ControllerSession(HostInput, AlterBounds, LineAccess):
         #: how late (s) the process started the cycle being run (wall clock; 0 in lockstep)
         self.started_late_s = 0.0
         self._ended: AlterSession | None = None  # the last session, for replies in flight
-        self._received: ReceiveTimes | LockstepArrivals | None = None
-        if receive_baud is not None:
-            self._received = (LockstepArrivals if lockstep else ReceiveTimes)(receive_baud)
+        self._read, self._arrival = _arrival_model(receive_baud, lockstep, link)
         self.lockstep = lockstep
         self._after_request: list[bytes] = []
         self._feedback_index = 0
@@ -122,18 +120,10 @@ class ControllerSession(HostInput, AlterBounds, LineAccess):
 
     def on_bytes(self, data: bytes, now: float) -> None:
         """Feed bytes read from the serial line (read at ``now``)."""
-        received = self._received
-        if type(received) is ReceiveTimes:
-            received.feed(len(data), now)
+        self._read(len(data), now)
         for event in self.link.receive(data, now):
             if type(event) is MessageReceived:
-                if received is None:
-                    arrival = now
-                elif type(received) is ReceiveTimes:
-                    arrival = max(now, received.arrival(event.end))
-                else:  # lockstep: data messages only, after the controller's latest one
-                    arrival = received.arrival(len(event.payload), now, self.link.data_cleared)
-                self._on_message(event.payload, now, arrival)
+                self._on_message(event.payload, now, self._arrival(event, now))
             elif isinstance(event, LinkUp):
                 self.counters.link_ups += 1
                 self.emit("link_up")
@@ -256,3 +246,25 @@ class ControllerSession(HostInput, AlterBounds, LineAccess):
     def shutdown(self) -> None:
         """Stop the arm and end ALTER (reason ABORT) at the next cycle: SIGINT/SIGTERM."""
         self.controller.abort()
+
+
+def _arrival_model(
+    baud: int | None, lockstep: bool, link: Link
+) -> tuple[Callable[[int, float], None], Callable[[MessageReceived, float], float]]:
+    """How the session times what it reads (TIM-10), chosen once: ``read(n, now)`` for
+    each read of ``n`` bytes and ``arrival(message, now)``, the time (s) the message's last
+    byte reached the controller. No line model (``baud`` None): when it was read; wall
+    clock: every byte stretched to line speed from when it was read
+    (:class:`ReceiveTimes`); lockstep: data messages only, after the controller's latest
+    one (:class:`LockstepArrivals`)."""
+    if baud is None:
+        return _ignore, lambda _message, now: now
+    if lockstep:
+        data = LockstepArrivals(baud)
+        return _ignore, lambda m, now: data.arrival(len(m.payload), now, link.data_cleared)
+    times = ReceiveTimes(baud)
+    return times.feed, lambda m, now: max(now, times.arrival(m.end))
+
+
+def _ignore(_nbytes: int, _now: float) -> None:
+    """Lockstep and no line model: a read moves no arrival time."""
