@@ -311,3 +311,34 @@ def test_the_suites_stalled_time_counts_a_pause_seen_on_every_cpu_once():
         assert StallQueries.stall_time(suite, 0.0, 0.1) == pytest.approx(0.021)  # type: ignore[arg-type]
         assert StallQueries.stall_time(suite, 0.02, 0.1) == pytest.approx(0.011)  # type: ignore[arg-type]
     assert suite._indexed is None
+
+
+@given(
+    st.lists(
+        st.tuples(st.integers(0, 10**9), st.integers(1, 10**8), st.integers(0, 1)), max_size=30
+    ),
+    st.integers(0, 10**9),
+    st.integers(0, 2 * 10**8),
+    st.booleans(),
+)
+def test_the_indexed_stalled_query_answers_as_the_scan(raw, t0_ns, width_ns, on_edge):
+    """After a run the suite asks whether a window saw a stall from the index: the same
+    answer as the monitor's scan, a stall that only touches the window included (it is
+    not in it: :meth:`valter.stall.Stall.overlaps`)."""
+    from types import SimpleNamespace
+
+    from valter.conformance.stall_queries import StallQueries
+    from valter.stall import Stall
+
+    stalls = [Stall(a, a + d, cpu) for a, d, cpu in raw]
+    if on_edge and stalls:  # the window starts where a stall ends
+        t0_ns = stalls[0].end_ns
+    t0, t1 = t0_ns / 1e9, (t0_ns + width_ns) / 1e9
+    monitors = SimpleNamespace(
+        stalls_between=lambda lo, hi: [s for s in stalls if s.overlaps(lo, hi)],
+        stalls=lambda: stalls,
+    )
+    suite = SimpleNamespace(stalls=monitors, _indexed=None)
+    scanned = StallQueries.stalled(suite, t0, t1)  # type: ignore[arg-type]
+    with StallQueries.stalls_indexed(suite):  # type: ignore[arg-type]
+        assert StallQueries.stalled(suite, t0, t1) == scanned  # type: ignore[arg-type]

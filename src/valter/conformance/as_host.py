@@ -60,8 +60,9 @@ class HostRole(EndVerdicts, SessionVerdicts, ProbeVerdicts, IdleLinkChecks, Suit
     def _run(self) -> None:
         self._sessions()
         self.dups_before_probes = len(self.peer.log.duplicates)
-        self._judge_reps()
-        self._judge_sessions()
+        with self.stalls_indexed():
+            self._judge_reps()
+            self._judge_sessions()
         self._idle_link_checks()
         self._restart_check()
 

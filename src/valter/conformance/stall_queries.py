@@ -19,7 +19,10 @@ class StallQueries:
     _indexed: Spans | None
 
     def stalled(self, t0: float, t1: float) -> bool:
-        """Whether the stall monitor saw any stall during [t0, t1] (monotonic s)."""
+        """Whether the stall monitor saw any stall during [t0, t1] (monotonic s); a stall
+        that only touches the window (ends at ``t0`` or starts at ``t1``) is not in it."""
+        if self._indexed is not None:
+            return self._indexed.overlap(t0, t1) > 1e-9  # the monitor's resolution, 1 ns
         return bool(self.stalls.stalls_between(int(t0 * 1e9), int(t1 * 1e9)))
 
     def stall_time(self, t0: float, t1: float) -> float:
@@ -33,7 +36,8 @@ class StallQueries:
 
     @contextlib.contextmanager
     def stalls_indexed(self) -> Iterator[None]:
-        """Judging after a run: :meth:`stall_time` answers from the stalls seen so far,
+        """Judging after a run: :meth:`stalled` and :meth:`stall_time` answer from the
+        stalls seen so far,
         indexed once (:class:`~valter.stall_spans.Spans`), so that a long streak of misses,
         each asking about the whole streak, costs a binary search a miss instead of a scan
         of every stall since the streak began."""
