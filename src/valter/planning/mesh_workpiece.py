@@ -153,6 +153,12 @@ class MeshWorkpiece:
                              "need a 3x3 rotation matrix")  # fmt: skip
         return part.transformed(rotation, translation)
 
+    def build_ray_index(self) -> None:
+        """Build the r-tree of the triangles the ray casts search now: trimesh builds it at
+        the first cast (about 0.5 s of CPU for the shipped panel), which for the probe
+        would be its first sample, and a lockstep request waits for that sample."""
+        self.mesh.triangles_tree  # noqa: B018 (a cached property: reading it builds it)
+
     def intersect_many(
         self, origins_mm: np.ndarray, directions: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

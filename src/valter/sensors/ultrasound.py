@@ -74,6 +74,9 @@ class UltrasoundProbe(SensorPlugin):
         self.simulator = UltrasoundSimulator(
             nominal.displaced(args.offset, args.tilt), model, self.rng
         )
+        build_ray_index = getattr(self.simulator.workpiece, "build_ray_index", None)
+        if build_ray_index is not None:  # a mesh part: before the first sample, not in it
+            build_ray_index()
 
     def measure(self, truth: Truth | None) -> Reading | None:
         assert truth is not None  # needs_truth: the runner only calls with ground truth
