@@ -153,17 +153,18 @@ def test_an_unreachable_mesh_path_is_refused(part_dir, tmp_path, capsys):
 def test_the_probe_builds_a_mesh_parts_ray_index_before_its_first_sample(
     panel, monkeypatch
 ) -> None:
-    """A lockstep request waits for its cycle's sample: the r-tree trimesh would build at
-    the first ray cast is built when the probe starts, so the first sample casts with it."""
+    """A lockstep request waits for its cycle's sample: the Embree scene trimesh would
+    build at the first ray cast is built when the probe starts, so the first sample casts
+    with it."""
     from valter.sensors.ultrasound import UltrasoundProbe
 
     args = UltrasoundProbe.build_parser().parse_args(["--workpiece", json.dumps(panel.to_dict())])
     probe = UltrasoundProbe(args)
     part = probe.simulator.workpiece
 
-    def no_second_build(*_args):
+    def no_second_build(*_args, **_kwargs):
         raise AssertionError("the ray index was built at the first cast")
 
-    monkeypatch.setattr(trimesh.triangles, "bounds_tree", no_second_build)
-    hit = part.intersect(part.mesh.centroid + [0.0, 0.0, 100.0], [0.0, 0.0, -1.0])
+    monkeypatch.setattr(trimesh.ray.ray_pyembree, "TriangleMesh", no_second_build)
+    hit = part.intersect(part.mesh.centroid + np.array([0.0, 0.0, 100.0]), [0.0, 0.0, -1.0])
     assert hit is not None

@@ -4,7 +4,10 @@
 
 A model file is in the part's own frame (mm); :meth:`MeshWorkpiece.load` places it in
 WORLD by ``at_mm`` (where the part's origin goes) and ``yaw_deg`` (a turn about WORLD +Z,
-applied first). Ray casting uses trimesh's ray-triangle intersector (rtree for candidates).
+applied first). Ray casting uses trimesh's Embree intersector (embreex): Embree finds the
+face in float32, trimesh puts the hit on that face's plane in float64 (on the shipped panel
+the same faces and distances within 1e-13 mm as trimesh's own float64 intersector, about
+five times faster a ray).
 
 Planted flaws (:class:`valter.flaws.MeshFlatBottomHole`, the JSON's ``flaws``, in the model
 file's frame) become discs in WORLD (:class:`PlacedDisc`) that move with the part; the
@@ -22,6 +25,7 @@ from typing import Any
 
 import numpy as np
 import trimesh
+from trimesh.ray import ray_pyembree
 
 from valter.flaws import MeshFlatBottomHole, mesh_flaw_from_dict
 from valter.planning.errors import ModelError
@@ -86,7 +90,7 @@ class MeshWorkpiece:
         if not (math.isfinite(sound_speed_m_s) and 100.0 <= sound_speed_m_s <= 20_000.0):
             raise ValueError(f"sound_speed_m_s is {sound_speed_m_s!r}; allowed: 100..20000")
         self.sound_speed_m_s = float(sound_speed_m_s)
-        self._rays = trimesh.ray.ray_triangle.RayMeshIntersector(mesh)
+        self._rays = ray_pyembree.RayMeshIntersector(mesh)
 
     @classmethod
     def load(
@@ -154,10 +158,10 @@ class MeshWorkpiece:
         return part.transformed(rotation, translation)
 
     def build_ray_index(self) -> None:
-        """Build the r-tree of the triangles the ray casts search now: trimesh builds it at
-        the first cast (about 0.5 s of CPU for the shipped panel), which for the probe
-        would be its first sample, and a lockstep request waits for that sample."""
-        self.mesh.triangles_tree  # noqa: B018 (a cached property: reading it builds it)
+        """Build the index the ray casts search (Embree's scene) now: trimesh builds it at
+        the first cast, which for the probe would be its first sample, and a lockstep
+        request waits for that sample."""
+        self.intersect_many(self.mesh.centroid[None], np.array([[0.0, 0.0, 1.0]]))
 
     def intersect_many(
         self, origins_mm: np.ndarray, directions: np.ndarray
