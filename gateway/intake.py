@@ -198,12 +198,13 @@ class _Waiting:
 class LockstepWait:
     """Lockstep: requests whose tagged sample has not arrived wait for it, in the order
     they came (CYC-9: replies in the order of the requests), each at most ``wait_s``; the
-    samples are polled every ``poll_s``. A request that comes while others wait queues
-    behind them even if its own sample is there. One whose sample came and was refused
-    (no echo, out of range) is answered holding at once (flag ``sample_<reason>``); one
-    whose time is up is answered holding (flag ``lockstep_timeout``, counted ``stale``).
-    ``poll`` collects new samples into the intake; ``call_later(delay_s, f)`` is the loop's
-    timer (returns a handle with ``cancel``)."""
+    samples are polled when one comes (:meth:`poke`) and every ``poll_s``. A request
+    that comes while others wait queues behind them even if its own sample is there. One
+    whose sample came and was refused (no echo, out of range) is answered holding at once
+    (flag ``sample_<reason>``); one whose time is up is answered holding (flag
+    ``lockstep_timeout``, counted ``stale``). ``poll`` collects new samples into the
+    intake; ``call_later(delay_s, f)`` is the loop's timer (returns a handle with
+    ``cancel``)."""
 
     def __init__(
         self,
@@ -254,13 +255,17 @@ class LockstepWait:
             # a refused sample (no echo, out of range): held at once, not after the wait
             self._answer(entry.request, entry.read_ns, m, () if m else (f"sample_{refused}",))
 
+    def poke(self) -> None:
+        """A sample came (the bus's wake, :class:`gateway.telemetry.Telemetry`): poll and
+        answer what it lets through now, not at the next poll."""
+        if self._queue:
+            self._poll()
+            self._intake.drain()
+            self.check()
+
     def _tick(self) -> None:
         self._ticking = False
-        if not self._queue:
-            return
-        self._poll()
-        self._intake.drain()
-        self.check()
+        self.poke()
         if self._queue:
             self._ticking = True
             self._later(self._poll_s, self._tick)

@@ -32,6 +32,7 @@ import signal
 import sys
 import time
 from collections import deque
+from collections.abc import Callable
 from typing import TYPE_CHECKING, Any
 
 from gateway.bookkeeping import Bookkeeping
@@ -65,10 +66,10 @@ LINGER_S = 0.25
 STALL_PERIOD_S = 0.0005
 SWITCH_INTERVAL_S = 0.0005
 #: how often samples are polled between requests, without ALTER, and while a lockstep
-#: request waits (s)
+#: request waits (s; a sample that comes then wakes the loop: Gateway._sample_came)
 SAMPLE_POLL_S = 0.005
 SAMPLE_POLL_IDLE_S = 0.05
-SAMPLE_WAIT_POLL_S = 0.0005
+SAMPLE_WAIT_POLL_S = 0.005
 #: while replies were written this recently (ns), the periodic slack work (status queries,
 #: the recording's chunk check) follows each reply instead of the sample tick: at the
 #: tick's own phase it could be running when a request's last byte came (the timing log
@@ -145,6 +146,7 @@ class Gateway(Dispatch):
             self.books.telemetry = Telemetry(
                 self._zenoh, cfg.robot, cfg.sources, status, self._started_mono,
                 self.intake.count_foreign,
+                _from_any_thread(loop, self.wait.poke) if cfg.clock == "lockstep" else None,
             )  # fmt: skip
             self._periodic = (self.books.telemetry.serve, *self._chunk_check, self._trim)
             self._sample_tick()
@@ -325,6 +327,21 @@ class Gateway(Dispatch):
             **with_stalled_ms(self.stall, self.slack.summary()),
             **self._trim.summary(),
         )
+
+
+def _from_any_thread(
+    loop: asyncio.AbstractEventLoop, work: Callable[[], None]
+) -> Callable[[], None]:
+    """A call that runs ``work`` on ``loop`` and may be made from any thread: Zenoh's, at
+    each lockstep sample, so that a request waiting for its sample is checked now, not at
+    its next poll (nothing after the loop has closed)."""
+
+    def call() -> None:
+        if not loop.is_closed():
+            with contextlib.suppress(RuntimeError):  # it closed since the test
+                loop.call_soon_threadsafe(work)
+
+    return call
 
 
 def with_stalled_ms(monitor: StallMonitor, slack: dict[str, Any]) -> dict[str, Any]:

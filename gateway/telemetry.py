@@ -111,7 +111,9 @@ class Telemetry:
     """Zenoh entities of one gateway on an open ``session``; ``sources`` are the accepted
     ``kind/id`` names; ``status`` makes the status snapshot (on the loop, only when a
     query is answered); ``started_mono`` (``time.monotonic``) is when the gateway started;
-    ``count_foreign`` takes the keys and sizes of samples on keys not subscribed to."""
+    ``count_foreign`` takes the keys and sizes of samples on keys not subscribed to;
+    ``wake`` (lockstep), if given, is called on Zenoh's thread at each sample of a source
+    and must only hand over to the loop (``call_soon_threadsafe``)."""
 
     def __init__(
         self,
@@ -121,6 +123,7 @@ class Telemetry:
         status: Callable[[], GatewayStatus],
         started_mono: float,
         count_foreign: Callable[[list[tuple[str, int]]], None],
+        wake: Callable[[], None] | None = None,
     ) -> None:
         import zenoh
 
@@ -142,6 +145,10 @@ class Telemetry:
         self._rings = [
             session.declare_subscriber(s.key_expr, zenoh.handlers.RingChannel(1))
             for s in self._subscribers
+        ]
+        self._wakers = [
+            session.declare_subscriber(s.key_expr, lambda _sample: wake())
+            for s in (self._subscribers if wake is not None else ())
         ]
         #: per source, the identities (:func:`identity`) of the last :data:`TAKEN_KEPT`
         #: samples polls took, oldest first
@@ -265,7 +272,7 @@ class Telemetry:
         self._routers = query_json(self._session, refusal_tap.ROUTER_KEY, ROUTER_QUERY_S)
         if (tap := refusal_tap.current()) is not None:
             tap.close()
-        for subscriber in (*self._subscribers, *self._rings):
+        for subscriber in (*self._wakers, *self._subscribers, *self._rings):
             subscriber.undeclare()
         self._watcher.undeclare()
         self._queryable.undeclare()

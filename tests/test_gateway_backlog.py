@@ -88,9 +88,10 @@ def test_a_backlog_serves_fresh_samples_and_loses_none(monkeypatch) -> None:
 
 
 @contextmanager
-def _linked():
-    """A gateway's Telemetry on real Zenoh (loopback, one source) and a probe's publisher
-    on its sample key (congestion control BLOCK, as the plugins publish), linked."""
+def _linked(wake=None):
+    """A gateway's Telemetry on real Zenoh (loopback, one source, its lockstep ``wake``)
+    and a probe's publisher on its sample key (congestion control BLOCK, as the plugins
+    publish), linked."""
     import zenoh
 
     from gateway.telemetry import Telemetry
@@ -104,7 +105,7 @@ def _linked():
     )
     telemetry = Telemetry(
         gateway_side, "puma", ("ultrasound/ultrasound0",), lambda: status, time.monotonic(),
-        lambda seen: None,
+        lambda seen: None, wake,
     )  # fmt: skip
     publisher = probe.declare_publisher(KEY, congestion_control=zenoh.CongestionControl.BLOCK)
     time.sleep(0.5)  # the link
@@ -266,3 +267,18 @@ def test_a_foreign_key_behind_the_genuine_sample_does_not_hide_it_from_the_check
     intake.ahead([])
     assert intake.gate.accepted == 1 and intake.gate.latest.seq == 7
     assert intake.gate.rejected["unknown_source"] == 1
+
+
+def test_each_sample_wakes_a_lockstep_gateway_and_still_waits_to_be_polled() -> None:
+    """gateway/loop.py, lockstep: Zenoh's thread calls the wake once a sample, so that a
+    request waiting for its sample is checked at once; the sample itself stays queued for
+    the loop's poll (nothing is decoded on Zenoh's thread)."""
+    import threading
+
+    woken = threading.Semaphore(0)
+    with _linked(woken.release) as (telemetry, publisher):
+        sent = [_sample(k) for k in range(1, 6)]
+        for data in sent:
+            publisher.put(data)
+        assert all(woken.acquire(timeout=5.0) for _ in sent), "a sample did not wake"
+        assert [m.data for m in telemetry.poll()] == sent

@@ -119,3 +119,20 @@ def test_a_refused_sample_ends_the_wait_at_once() -> None:
     timers.advance(0.02)
     assert answered == [(12, None, ("sample_no_echo",))]
     assert intake.gate.rejected == []  # the gate counted it already, not as stale
+
+
+def test_a_sample_that_comes_answers_its_waiting_request_before_the_next_poll() -> None:
+    """Zenoh's thread hands each lockstep sample's arrival to the loop (poke): the request
+    that waited for it is answered then, not at the next poll (5 ms later at most)."""
+    timers, intake, answered = Timers(), Intake(), []
+    wait = _wait(timers, intake, answered)
+    wait.offer(CycleRequest(20), 1)
+    timers.advance(0.003)
+    wait.poke()  # a sample of another cycle came: nothing to answer yet
+    assert answered == [] and wait.pending == 1
+    intake.gate.samples[20] = "s20"
+    wait.poke()
+    assert answered == [(20, "s20", ())] and wait.pending == 0
+    wait.poke()  # nothing waits: a late wake answers nothing twice
+    timers.advance(5.0)
+    assert len(answered) == 1
