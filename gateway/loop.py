@@ -66,7 +66,7 @@ LINGER_S = 0.25
 STALL_PERIOD_S = 0.0005
 SWITCH_INTERVAL_S = 0.0005
 #: how often samples are polled between requests, without ALTER, and while a lockstep
-#: request waits (s; a sample that comes then wakes the loop: Gateway._sample_came)
+#: request waits (s; a sample that comes then wakes the loop at once: _from_any_thread)
 SAMPLE_POLL_S = 0.005
 SAMPLE_POLL_IDLE_S = 0.05
 SAMPLE_WAIT_POLL_S = 0.005

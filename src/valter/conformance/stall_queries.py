@@ -37,10 +37,9 @@ class StallQueries:
     @contextlib.contextmanager
     def stalls_indexed(self) -> Iterator[None]:
         """Judging after a run: :meth:`stalled` and :meth:`stall_time` answer from the
-        stalls seen so far,
-        indexed once (:class:`~valter.stall_spans.Spans`), so that a long streak of misses,
-        each asking about the whole streak, costs a binary search a miss instead of a scan
-        of every stall since the streak began."""
+        stalls seen so far, indexed once (:class:`~valter.stall_spans.Spans`), so that a
+        long streak of misses, each asking about the whole streak, costs a binary search a
+        miss instead of a scan of every stall since the streak began."""
         self._indexed = Spans((s.start_ns / 1e9, s.end_ns / 1e9) for s in self.stalls.stalls())
         try:
             yield
