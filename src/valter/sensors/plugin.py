@@ -30,7 +30,7 @@ import sys
 import threading
 import time
 from abc import ABC, abstractmethod
-from typing import TYPE_CHECKING, ClassVar
+from typing import TYPE_CHECKING, ClassVar, NoReturn
 
 import numpy as np
 
@@ -136,7 +136,7 @@ class SensorPlugin(ABC):
 
     @classmethod
     def main(cls, argv: list[str] | None = None) -> int:
-        """Run the plugin as a process; returns the exit code."""
+        """Run the plugin as the process; it ends the process with the exit code."""
         from valter.argv import join_negative_vectors
         from valter.bus.config import session_config
         from valter.bus.keys import sensor_key
@@ -171,12 +171,13 @@ def _run_until_stopped(
     args: argparse.Namespace,
     plugin: SensorPlugin,
     signer: SampleSigner | None,
-) -> int:
+) -> NoReturn:
     """Run the plugin in a worker thread that owns the Zenoh session, until SIGINT or
     SIGTERM; the main thread only waits and keeps the shutdown bounded. A worker still
     alive :data:`SHUTDOWN_DEADLINE_S` after the signal (a ``measure`` blocked in a
     driver, a Zenoh call that does not return) has its threads' stacks written to stderr
-    and the process exits 1: a plugin must never outlive the run that stopped it."""
+    and the process exits 1: a plugin must never outlive the run that stopped it. The
+    process ends here, without the interpreter's finalization (see the end)."""
     from valter.bus.session import open_session
 
     stop_requested = threading.Event()
@@ -231,4 +232,11 @@ def _run_until_stopped(
         )
         faulthandler.dump_traceback(file=2, all_threads=True)
         os._exit(1)
-    return code[0] if code else 1  # none: the worker raised (its traceback is on stderr)
+    # The work is done and the session closed, but Zenoh's threads may still drop the
+    # truth subscriber's callback, a Python object: met by the interpreter's finalization
+    # that aborted the process ("FATAL: exception not rethrown", exit -6) in 7 to 14 of 60
+    # plugins stopped by SIGTERM beside two busy processes, and in none of 60 that ended
+    # here instead. So the process ends now, its output flushed.
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(code[0] if code else 1)  # none: the worker raised (its traceback is on stderr)
