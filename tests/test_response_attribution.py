@@ -322,9 +322,9 @@ def test_the_suites_stalled_time_counts_a_pause_seen_on_every_cpu_once():
     st.booleans(),
 )
 def test_the_indexed_stalled_query_answers_as_the_scan(raw, t0_ns, width_ns, on_edge):
-    """After a run the suite asks whether a window saw a stall from the index: the same
-    answer as the monitor's scan, a stall that only touches the window included (it is
-    not in it: :meth:`valter.stall.Stall.overlaps`)."""
+    """After a run the suite asks whether a window saw a stall from the index: the answer
+    of :meth:`valter.stall.Stall.overlaps` on the monitor's ns (a stall that only touches
+    the window is not in it), as the scan gives it where seconds convert to ns exactly."""
     from types import SimpleNamespace
 
     from valter.conformance.stall_queries import StallQueries
@@ -339,6 +339,8 @@ def test_the_indexed_stalled_query_answers_as_the_scan(raw, t0_ns, width_ns, on_
         stalls=lambda: stalls,
     )
     suite = SimpleNamespace(stalls=monitors, _indexed=None)
-    scanned = StallQueries.stalled(suite, t0, t1)  # type: ignore[arg-type]
+    exact = any(s.overlaps(t0_ns, t0_ns + width_ns) for s in stalls)
+    if (int(t0 * 1e9), int(t1 * 1e9)) == (t0_ns, t0_ns + width_ns):
+        assert StallQueries.stalled(suite, t0, t1) == exact  # type: ignore[arg-type]
     with StallQueries.stalls_indexed(suite):  # type: ignore[arg-type]
-        assert StallQueries.stalled(suite, t0, t1) == scanned  # type: ignore[arg-type]
+        assert StallQueries.stalled(suite, t0, t1) == exact  # type: ignore[arg-type]

@@ -13,12 +13,11 @@ import itertools
 from collections.abc import Iterable, Sequence
 
 
-def overlap(spans: Sequence[tuple[float, float]], t0: float, t1: float, first: int = 0) -> float:
+def overlap(spans: Sequence[tuple[float, float]], t0: float, t1: float) -> float:
     """Total time (s) of ``spans`` (sorted by start, may overlap each other) inside
-    [t0, t1], each instant counted once; ``first``: the index to start looking at."""
+    [t0, t1], each instant counted once."""
     total, reach = 0.0, t0
-    for k in range(first, len(spans)):
-        start, end = spans[k]
+    for start, end in spans:
         if start >= t1:
             break
         lo, hi = max(start, reach), min(end, t1)
@@ -49,6 +48,12 @@ class Spans:
         """Time (s) the spans cover before ``t``."""
         i = bisect.bisect_right(self._starts, t) - 1
         return 0.0 if i < 0 else self._before[i] + min(t, self._ends[i]) - self._starts[i]
+
+    def meets(self, t0: float, t1: float) -> bool:
+        """Whether a span starts before ``t1`` and ends after ``t0`` (s): one that only
+        touches the window is not in it (:meth:`valter.stall.Stall.overlaps`)."""
+        i = bisect.bisect_left(self._starts, t1) - 1  # the merged spans' ends rise too
+        return i >= 0 and self._ends[i] > t0
 
     def overlap(self, t0: float, t1: float) -> float:
         """:func:`overlap` of the spans with [t0, t1] (s)."""

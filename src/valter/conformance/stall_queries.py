@@ -12,17 +12,17 @@ from valter.stall_spans import Spans, overlap
 
 
 class StallQueries:
-    """Mixed into :class:`valter.conformance.suite.Suite`, which sets the attributes."""
+    """Mixed into :class:`valter.conformance.suite.Suite`, which sets ``stalls``."""
 
     stalls: StallMonitor | CpuStallMonitors
     #: the stalls indexed for judging after a run (:meth:`stalls_indexed`), or None
-    _indexed: Spans | None
+    _indexed: Spans | None = None
 
     def stalled(self, t0: float, t1: float) -> bool:
         """Whether the stall monitor saw any stall during [t0, t1] (monotonic s); a stall
         that only touches the window (ends at ``t0`` or starts at ``t1``) is not in it."""
         if self._indexed is not None:
-            return self._indexed.overlap(t0, t1) > 1e-9  # the monitor's resolution, 1 ns
+            return self._indexed.meets(t0, t1)
         return bool(self.stalls.stalls_between(int(t0 * 1e9), int(t1 * 1e9)))
 
     def stall_time(self, t0: float, t1: float) -> float:
