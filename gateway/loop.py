@@ -337,9 +337,8 @@ def _from_any_thread(
     its next poll (nothing after the loop has closed)."""
 
     def call() -> None:
-        if not loop.is_closed():
-            with contextlib.suppress(RuntimeError):  # it closed since the test
-                loop.call_soon_threadsafe(work)
+        with contextlib.suppress(RuntimeError):  # the loop has closed
+            loop.call_soon_threadsafe(work)
 
     return call
 

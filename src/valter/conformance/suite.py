@@ -58,7 +58,6 @@ class Suite(StallQueries):
         self.verbose = verbose
         sys.setswitchinterval(0.0005)  # the monitor's GIL waits stay below its threshold
         self.stalls = StallMonitor(threshold_s=stall_threshold_s, period_s=0.0005)
-        self._indexed = None
         self.peer = Peer(line)
         self.inbox: list[Received] = []  # every message, in order
         self.controls: list[Rx] = []  # every control frame and framing error, in order
