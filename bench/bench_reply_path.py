@@ -108,7 +108,7 @@ def _harness(cycle_us: int):
         quiet_s = min(gap_s, QUIET_BEFORE_REQUEST_NS / 1e9)
         if gap_s > quiet_s:
             time.sleep(gap_s - quiet_s)
-        gw.samples.propose()
+        gw.samples.cut()
         if quiet_s:
             time.sleep(quiet_s)
         first = (2 * cycle) % 6

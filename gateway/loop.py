@@ -269,9 +269,10 @@ class Gateway(Dispatch):
         record.cpu_ns = time.thread_time_ns() - cpu_ns
         self.next_request.replied(read_ns, record.start.cycle_us)
         self._records.append(record)
+        self.slack.add_urgent(self.path.prepare_step)
         self.slack.add(
-            self.path.prepare_step, self._account, self.samples.drain, self.samples.arm_cutoff,
-            self._gc.collect, *self._periodic,
+            self._account, self.samples.drain, self.samples.arm_cutoff, self._gc.collect,
+            *self._periodic,
         )  # fmt: skip
         self.times.replied(request.cycle, read_ns, record.written_ns)
 

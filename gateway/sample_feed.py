@@ -6,9 +6,11 @@ Wall clock: only between requests, never on the reply path. In the slack after e
 that window's start, the cut-off (:meth:`SampleFeed.arm_cutoff`, after each reply). A
 request is answered with the latest sample checked by then
 (:meth:`gateway.intake.SampleIntake.latest_valid`): a sample that arrives after the cut-off
-serves the next request, about 2.5 ms later than it could have, and no number of samples
-can make a reply wait for their checks: in the window, the cut-off's check runs one slice
-(:data:`gateway.slack.SLICE_BUDGET_NS`) and what it leaves is checked after the reply.
+serves the request after, up to the window's lead (gateway.next_request) later than it
+could have, and no number of samples can make a reply wait for their checks: the cut-off
+checks only the newest sample of each source (:meth:`SampleFeed.cut`), a drain in the
+window runs one slice (:data:`gateway.slack.SLICE_BUDGET_NS`), and what they leave is
+checked after the reply.
 When a session starts, the samples are polled and checked at once and the tick goes from
 its idle period to its running one (gateway.loop), so the first request's sample is no
 older than the tick's period. Lockstep: the request's own sample is waited for
@@ -59,8 +61,8 @@ class SampleSource(Protocol):
 class SampleFeed:
     """Polls the ``bus`` (None until Zenoh is up) into ``intake``; the checks run as
     ``slack`` items. ``active``: whether an ALTER session runs;
-    ``propose``: given the latest checked sample in the slack item that follows the
-    cut-off's check, to compute the next reply ahead (its sample is then known)."""
+    ``propose``: given the latest checked sample at the cut-off, to compute the next reply
+    ahead (its sample is then known)."""
 
     def __init__(
         self,
@@ -131,9 +133,16 @@ class SampleFeed:
 
     def cutoff(self) -> None:
         if self.active():
-            self.slack.add(self.drain, self.propose)
+            self.slack.add_urgent(self.cut)
 
-    def propose(self) -> None:
-        """After the cut-off's check: the latest checked sample to ``propose``, fresh or
-        not (the request decides whether it is used; nothing is counted here)."""
+    def cut(self) -> None:
+        """The cut-off's check, urgent work in the slack (gateway.slack): poll, check the
+        newest sample of each source (:meth:`gateway.intake.SampleIntake.ahead`; the older
+        ones wait for the drain after the reply), then hand the latest checked sample to
+        ``propose``, fresh or not (the request decides whether it is used; nothing is
+        counted here)."""
+        bus = self.bus()
+        self._poll(bus)
+        if bus is not None:
+            self.intake.ahead(bus.newest())
         self._propose(self.intake.latest())

@@ -7,6 +7,13 @@ meanwhile waits for one item at most; an item that returns True has more to do (
 stopped after :data:`SLICE_BUDGET_NS`) and goes to the back of the queue. An item is queued
 once however often it is asked for.
 
+Urgent items (:meth:`Slack.add_urgent`: what the next reply needs, the next cycle's
+preparation and the cut-off's sample check) go to the front, and one that returns True
+stays at the front, so the preparation's two halves run right after the reply. Behind the
+queue, in the 4 ms controller-view bench, the preparation's second half had run into 395
+of 15,000 requests, which then had to finish it before their reply
+(bench.bench_controller_view).
+
 Every item is isolated: an exception it raises is logged (the first of each item and kind
 with its traceback, then at most one line per :data:`ERROR_LOG_INTERVAL_S`), counted per
 item in :attr:`Slack.errors`, and the next item runs; a failing item is dropped from the
@@ -102,6 +109,7 @@ class Slack:
     def __init__(self, call_soon: Callable[[Callable[[], None]], Any]) -> None:
         self._call_soon = call_soon
         self._queue: deque[Work] = deque()
+        self._urgent: set[Work] = set()
         self._scheduled = False
         self.times = SliceTimes()
         #: exceptions per item name
@@ -113,6 +121,20 @@ class Slack:
         for item in work:
             if item not in self._queue:
                 self._queue.append(item)
+        self._schedule()
+
+    def add_urgent(self, work: Work) -> None:
+        """Queue ``work`` ahead of the ordinary items (behind other urgent ones); an
+        ordinary item already queued becomes urgent."""
+        if work in self._queue:
+            if work in self._urgent:
+                return
+            self._queue.remove(work)
+        self._urgent.add(work)
+        self._queue.insert(sum(1 for w in self._queue if w in self._urgent), work)
+        self._schedule()
+
+    def _schedule(self) -> None:
         if not self._scheduled and self._queue:
             self._scheduled = True
             self._call_soon(self.run_one)
@@ -133,15 +155,19 @@ class Slack:
         t0, c0 = time.monotonic_ns(), time.thread_time_ns()
         work = self._queue.popleft()
         name = getattr(work, "__name__", repr(work))
+        urgent = work in self._urgent
+        self._urgent.discard(work)
         try:
             if work() and work not in self._queue:
-                self._queue.append(work)  # more of it after the others
+                if urgent:  # more of it before the others
+                    self._urgent.add(work)
+                    self._queue.appendleft(work)
+                else:  # more of it after the others
+                    self._queue.append(work)
         except Exception as exc:  # isolation: one item's failure must not stop the others
             self._failed(name, exc)
         self.times.record(name, time.monotonic_ns() - t0, time.thread_time_ns() - c0, t0)
-        if self._queue and not self._scheduled:
-            self._scheduled = True
-            self._call_soon(self.run_one)
+        self._schedule()
 
     def run_all(self) -> None:
         """Run items until none is queued (not for the live loop: it would not yield)."""

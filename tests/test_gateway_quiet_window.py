@@ -85,9 +85,20 @@ def test_the_sample_tick_checks_samples_except_just_before_a_request() -> None:
 
 
 def test_a_request_is_answered_with_the_latest_sample_checked_before_it() -> None:
+    """Samples that came before the cut-off are polled there and the newest is checked
+    ahead of the others, so it serves the request; those after the cut-off are not polled
+    before the request: they serve the next one. The rest is checked after the reply."""
     gw, bus, one = _gateway()
     try:
-        bus.arrive()  # not polled before the request: for the next one
+        cut, seen = gw.samples.cut, []
+
+        def cut_between_arrivals() -> None:
+            bus.arrive()  # before the cut-off: polled there, the newest checked at once
+            seen.append(bus.seq)
+            cut()
+            bus.arrive()  # after the cut-off: for the next request
+
+        gw.samples.cut = cut_between_arrivals
         chosen = []
         answer = gw._answer
 
@@ -97,9 +108,9 @@ def test_a_request_is_answered_with_the_latest_sample_checked_before_it() -> Non
 
         gw._answer = spy
         accepted = gw.intake.gate.accepted
-        one(30)  # three samples checked, the request, its reply, the slack after it
-        assert chosen == [(90, 3)]  # the harness's last, checked before; the bus not polled
-        assert gw.intake.gate.accepted == accepted + 6 and not bus.waiting  # the slack's
+        one(30)  # three samples checked, the cut-off, the request, its reply, the slack after it
+        assert chosen == [(seen[0], 3)]
+        assert gw.intake.gate.accepted == accepted + 9 and not bus.waiting  # the slack's
     finally:
         gw._loop.close()
 

@@ -158,14 +158,13 @@ def test_the_cutoff_polls_and_checks_at_the_quiet_windows_start_and_not_after_th
         loop.close()
 
 
-def test_the_cutoffs_check_stops_after_one_slice_in_the_quiet_window() -> None:
+def test_the_cutoff_checks_one_sample_and_a_drain_in_the_quiet_window_one_slice() -> None:
     """docs/gateway.md: no number of samples can make a reply wait for their checks. Under
-    a flood the cut-off's drain has more than a slice of work; re-queued in the window, its
-    next slices ran on into the request's arrival (up to 4.4 ms in the controller-view
-    bench). In the window one slice runs and the rest waits for the reply; outside it the
-    drain goes on slice by slice as before. Whether the window is open is the next
-    request's own rule (tests/test_gateway_quiet_window.py); here it is set, so that a
-    slow slice on a loaded machine cannot move the clock out of it."""
+    a flood the cut-off's drain had more than a slice of work, and its slices ran on into
+    the request's arrival (up to 4.4 ms in the controller-view bench). The cut-off now
+    checks only the newest sample of each source and proposes the next reply, as one
+    item; a drain in the window runs one slice and leaves the rest for after the reply;
+    outside it the drain goes on slice by slice."""
     gw = Gateway(build_config({"port": "mem"}), SlowVerifier())
     gw._loop, gw._stop = asyncio.new_event_loop(), asyncio.Event()
     try:
@@ -174,15 +173,19 @@ def test_the_cutoffs_check_stops_after_one_slice_in_the_quiet_window() -> None:
             "Fifo", (), {"poll": staticmethod(lambda: list(batch)), "newest": staticmethod(list)}
         )
         gw.session.alter = object()  # type: ignore[assignment]  # ALTER runs
-        gw.next_request.due_soon = lambda now_ns: True  # type: ignore[method-assign]
+        gw.next_request.due_ns = time.monotonic_ns() + 10_000_000_000  # the window open
+        gw.next_request.before_ns = 20_000_000_000
+        checked = sum(gw.intake.gate.rejected.values())
         gw.samples.cutoff()
+        assert gw.slack.next_name() == "cut"
         gw.slack.run_one()
-        assert len(gw.intake) > 0, "the flood fitted in one slice: the test proves nothing"
-        # what follows the cut-off's check is the next reply computed ahead, not more checks
-        assert gw.slack.next_name() == "propose"
+        assert sum(gw.intake.gate.rejected.values()) == checked + 1  # the newest, no more
+        assert len(gw.intake) == POLL_LIMIT  # the rest waits for the drain
+        gw.slack.add(gw.samples.drain)
         gw.slack.run_one()
+        assert 0 < len(gw.intake) < POLL_LIMIT, "the flood fitted in one slice: proves nothing"
         assert gw.slack.pending == 0, f"{gw.slack.next_name()} queued inside the quiet window"
-        gw.next_request.due_soon = lambda now_ns: False  # type: ignore[method-assign]
+        gw.next_request.due_ns = 0  # no request due
         gw.slack.add(gw.samples.drain)
         gw.slack.run_one()
         assert gw.slack.pending == 1, "outside the window the drain stopped with work left"

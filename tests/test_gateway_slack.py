@@ -135,3 +135,53 @@ def test_items_over_2_ms_are_kept_with_their_start_wall_and_cpu_time():
     long = slack.summary()["loop_long_slices"]
     assert len(long) == 64 and long[-1]["work"] == "longer" and long[-1]["ms"] >= 7.9
     assert "busy" in [s["work"] for s in long]  # longer than the 3 ms sleeps after it
+
+
+def test_urgent_items_run_first_and_stay_first_while_they_have_more_to_do():
+    """gateway/slack.py: urgent items (the next cycle's preparation, the cut-off's check) go
+    to the front, behind earlier urgent ones, and one that returns True stays at the front:
+    the preparation's two halves run back to back right after the reply."""
+    turns, ran = Turns(), []
+    slack = Slack(turns)
+    halves = [2]
+
+    def prepare() -> bool:
+        ran.append("prepare")
+        halves[0] -= 1
+        return halves[0] > 0
+
+    def cut() -> None:
+        ran.append("cut")
+
+    def account() -> bool:
+        ran.append("account")
+        return len([r for r in ran if r == "account"]) < 2
+
+    slack.add(account)
+    slack.add_urgent(prepare)
+    slack.add_urgent(cut)
+    slack.add_urgent(prepare)  # already urgent: stays where it is
+    assert slack.pending == 3 and slack.next_name() == "prepare"
+    turns.run()
+    assert ran == ["prepare", "prepare", "cut", "account", "account"]
+
+
+def test_an_ordinary_item_asked_for_urgently_moves_to_the_front():
+    turns, ran = Turns(), []
+    slack = Slack(turns)
+
+    def a() -> None:
+        ran.append("a")
+
+    def b() -> None:
+        ran.append("b")
+
+    slack.add(a, b)
+    slack.add_urgent(b)
+    assert slack.pending == 2
+    turns.run()
+    assert ran == ["b", "a"]
+    slack.add(b)  # no longer urgent once it ran
+    slack.add(a)
+    turns.run()
+    assert ran == ["b", "a", "b", "a"]
