@@ -1,10 +1,11 @@
 """Everything the gateway does with a :class:`gateway.records.CycleRecord` once the reply is
 written, and the run's counters, events, status and summary.
 
-:meth:`Bookkeeping.consume` takes one record, in the loop's slack: accounting
+:meth:`Bookkeeping.consume` takes one record: accounting
 (:class:`gateway.accounting.RunStats`: deadline, flags, standoff error), the hold
 watchdog (:class:`gateway.safety.DataWatchdog`, on the session's clock: wall, or cycles
-answered times the period in lockstep), the cycle telemetry and the recording.
+answered times the period in lockstep), the cycle telemetry and the recording; the loop's
+slack takes it in parts (:meth:`Bookkeeping.account`).
 
 With ``correct = false`` (``--no-correct``) every reply is zero whatever the sensor says,
 so there is nothing for the watchdog to protect: a lack of data never ends ALTER (the
@@ -16,6 +17,8 @@ from __future__ import annotations
 
 import logging
 import time
+from collections.abc import Callable
+from functools import partial
 from typing import Any
 
 from gateway.accounting import RunStats
@@ -94,6 +97,15 @@ class Bookkeeping:
         of the live session and it has a corrector) also the hold watchdog: True when no
         valid data was used for longer than the hold limit and the gateway corrects (with
         ``--no-correct`` that is only logged, once per session)."""
+        lost, outputs = self.account(record, watch)
+        for output in outputs:
+            output()
+        return lost
+
+    def account(self, record: CycleRecord, watch: bool) -> tuple[bool, list[Callable[[], None]]]:
+        """:meth:`consume` less its outputs, which it returns to be run in order: the
+        cycle telemetry and the recording's parts (the loop runs each in its own slack
+        turn, so that a request waits for one part at most)."""
         outcome = self.stats.consume(record)
         timing, flags = outcome.timing, outcome.flags
         self._session_cycles += 1
@@ -133,11 +145,12 @@ class Bookkeeping:
             flags=flags,
             miss=timing.miss,
         )
+        outputs: list[Callable[[], None]] = []
         if self.telemetry is not None:
-            self.telemetry.publish(state)
+            outputs.append(partial(self.telemetry.publish, state))
         if self.recorder is not None:
-            self.recorder.write_cycle(record, state, self.config.standoff_mm)
-        return lost
+            outputs += self.recorder.cycle_writes(record, state, self.config.standoff_mm)
+        return lost, outputs
 
     # --- status and summary ----------------------------------------------------------
     def status(self) -> GatewayStatus:

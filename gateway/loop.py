@@ -48,7 +48,7 @@ from gateway.records import CycleRecord
 from gateway.reply import ReplyPath
 from gateway.safety import SampleGate
 from gateway.sample_feed import SampleFeed
-from gateway.slack import SLICE_BUDGET_NS, GarbageCollection, Slack
+from gateway.slack import GarbageCollection, Slack
 from gateway.timing_log import LoopTimes
 from gateway.transport import SerialTransport
 from valter import realtime
@@ -114,6 +114,7 @@ class Gateway(Dispatch):
             self._answer_now, config.lockstep_wait_ms / 1000.0, SAMPLE_WAIT_POLL_S,
         )  # fmt: skip
         self._records: deque[CycleRecord] = deque()
+        self._outputs: deque[Callable[[], None]] = deque()  # of the record taken last
         self._gc = GarbageCollection()
         self._started_mono = time.monotonic()
         self._max_age_ns = int(config.max_age_ms * 1e6)
@@ -285,14 +286,20 @@ class Gateway(Dispatch):
 
     # --- work in the slack -----------------------------------------------------------
     def _account(self) -> bool:
-        end = time.monotonic_ns() + SLICE_BUDGET_NS
-        while self._records and time.monotonic_ns() <= end:
+        """One part of the answered cycles' bookkeeping, oldest first: a record's
+        accounting and hold watchdog, then each of its outputs (telemetry, the
+        recording's parts) in a turn of its own; True while more is left."""
+        if self._outputs:
+            self._outputs.popleft()()
+        elif self._records:
             record = self._records.popleft()
             live = record.session == self.path.session and self.path.corrector is not None
-            if self.books.consume(record, live) and not self.ending:
+            lost, outputs = self.books.account(record, live)
+            self._outputs.extend(outputs)
+            if lost and not self.ending:
                 self.data_lost(record.request.cycle)
                 self._flush()  # the ALTER_END goes out now, not with the next reply
-        return bool(self._records)
+        return bool(self._outputs or self._records)
 
     # --- samples, timers -------------------------------------------------------------
     def _sample_tick(self) -> None:

@@ -42,6 +42,8 @@ from __future__ import annotations
 
 import json
 import time
+from collections.abc import Callable
+from functools import partial
 from typing import Any
 
 from gateway.records import CORRECTION_SCHEMA, CorrectionEntry, CycleRecord
@@ -146,13 +148,34 @@ class GatewayRecorder:
 
     def write_cycle(self, record: CycleRecord, state: CycleState, standoff_mm: float) -> None:
         """The four channels of one answered cycle, and the cell's."""
+        for write in self.cycle_writes(record, state, standoff_mm):
+            write()
+
+    def cycle_writes(
+        self, record: CycleRecord, state: CycleState, standoff_mm: float
+    ) -> list[Callable[[], None]]:
+        """:meth:`write_cycle` in three parts, in order (each 0.1-0.3 ms on this project's
+        VM, so that the loop can read a request between them): the request and the reply,
+        the cycle state and the correction, the cell's channels."""
+        return [
+            partial(self._write_exchange, record),
+            partial(self._write_state, record, state, standoff_mm),
+            partial(self._write_cell, record, state),
+        ]
+
+    def _write_exchange(self, record: CycleRecord) -> None:
         fields = message_fields(record.request)
         fields["read_ns"] = record.read_ns
-        write = self.recorder.write
-        write("/alter/request", fields)
-        write("/alter/reply", message_fields(record.reply))
-        write("/gateway/cycle", state)
-        write("/gateway/correction", CorrectionEntry.of(record, standoff_mm).to_json())
+        self.recorder.write("/alter/request", fields)
+        self.recorder.write("/alter/reply", message_fields(record.reply))
+
+    def _write_state(self, record: CycleRecord, state: CycleState, standoff_mm: float) -> None:
+        self.recorder.write("/gateway/cycle", state)
+        self.recorder.write(
+            "/gateway/correction", CorrectionEntry.of(record, standoff_mm).to_json()
+        )
+
+    def _write_cell(self, record: CycleRecord, state: CycleState) -> None:
         now = time.time_ns()
         sample = record.sample
         for topic, data in self._cell.cycle(

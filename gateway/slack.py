@@ -40,8 +40,9 @@ from typing import Any
 
 log = logging.getLogger("gateway.slack")
 
-#: how long one item may run before it yields (ns)
-SLICE_BUDGET_NS = 500_000
+#: how long one item may run before it yields (ns): a request that comes meanwhile waits
+#: for the rest of the item (a sample check takes 0.1-0.15 ms on this project's VM)
+SLICE_BUDGET_NS = 200_000
 #: at most one log line per failing item in this interval (s)
 ERROR_LOG_INTERVAL_S = 10.0
 #: an item longer than this (ns) may be kept in :attr:`SliceTimes.long` (the longest)

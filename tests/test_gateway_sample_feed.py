@@ -56,7 +56,7 @@ class SlowVerifier:
 
 def test_a_sample_flood_stays_in_zenohs_bounded_fifo_not_in_the_gateways_inbox() -> None:
     """Telemetry.poll: 'a flood stays in Zenoh's FIFO (whose back-pressure then applies)'.
-    SampleFeed.drain polls POLL_LIMIT more on every 0.5 ms slice it re-queues itself for,
+    SampleFeed.drain polls POLL_LIMIT more on every slice it re-queues itself for,
     but checks only about a dozen in that slice: the Python deque grows without bound."""
     gw = Gateway(build_config({"port": "mem"}), SlowVerifier())
     gw._loop, gw._stop = asyncio.new_event_loop(), asyncio.Event()
