@@ -63,7 +63,7 @@ def _harness(cycle_us: int):
         return ((a + 180.0) % 360.0) - 180.0
 
     gw = Gateway(build_config({"port": "mem", "baud": 4_000_000}))
-    gw.transport = line = _Line()
+    gw.port.transport = line = _Line()  # type: ignore[assignment]
     gw._loop = asyncio.new_event_loop()
     ctl = Link(rep_timeout=0.5)
 

@@ -31,11 +31,10 @@ import gc
 import signal
 import sys
 import time
-from collections import deque
 from collections.abc import Callable
 from typing import TYPE_CHECKING, Any
 
-from gateway.bookkeeping import Bookkeeping
+from gateway.bookkeeping import AnsweredCycles, Bookkeeping
 from gateway.config import GatewayConfig
 from gateway.correction import Measurement
 from gateway.dispatch import Dispatch
@@ -44,13 +43,11 @@ from gateway.intake import LockstepWait, SampleIntake, Verifier
 from gateway.next_request import NextRequest
 from gateway.port import PortKeeper
 from gateway.recorder import GatewayRecorder
-from gateway.records import CycleRecord
 from gateway.reply import ReplyPath
 from gateway.safety import SampleGate
 from gateway.sample_feed import SampleFeed
 from gateway.slack import GarbageCollection, Slack
 from gateway.timing_log import LoopTimes
-from gateway.transport import SerialTransport
 from valter import realtime
 from valter.allocator import PeriodicTrim
 from valter.protocol import CycleRequest
@@ -113,8 +110,7 @@ class Gateway(Dispatch):
             self.intake, self.samples.poll, lambda s, f: self._loop.call_later(s, f),
             self._answer_now, config.lockstep_wait_ms / 1000.0, SAMPLE_WAIT_POLL_S,
         )  # fmt: skip
-        self._records: deque[CycleRecord] = deque()
-        self._outputs: deque[Callable[[], None]] = deque()  # of the record taken last
+        self.answered = AnsweredCycles(self.books)
         self._gc = GarbageCollection()
         self._started_mono = time.monotonic()
         self._max_age_ns = int(config.max_age_ms * 1e6)
@@ -165,7 +161,8 @@ class Gateway(Dispatch):
         return 1 if self.port.failure else 0
 
     async def _end_alter_on_exit(self) -> None:
-        if self.session.alter is None or self.transport is None or not self.session.link.running:
+        session = self.session
+        if session.alter is None or self.port.transport is None or not session.link.running:
             return
         self._alter_ended.clear()
         self.session.request_end(time.monotonic())
@@ -187,14 +184,6 @@ class Gateway(Dispatch):
         self.books.close(self.summary())
 
     # --- the port (gateway.port) ------------------------------------------------------
-    @property
-    def transport(self) -> SerialTransport | None:
-        return self.port.transport
-
-    @transport.setter
-    def transport(self, transport: SerialTransport | None) -> None:
-        self.port.transport = transport
-
     def _port_opened(self) -> None:
         self.books.state = "linking"
         self.session.start(time.monotonic())
@@ -207,8 +196,8 @@ class Gateway(Dispatch):
 
     def _flush(self) -> None:
         wire = self.session.data_to_send()
-        if wire and self.transport is not None:
-            self.transport.write(wire)
+        if wire and self.port.transport is not None:
+            self.port.transport.write(wire)
         due = self.session.next_deadline()
         if self._timer is not None:
             # an earlier timer is kept: it fires, finds nothing due and arms for ``due``
@@ -264,12 +253,12 @@ class Gateway(Dispatch):
         # prediction), not from when the request was read
         self.session.reply(reply, time.monotonic())
         wire = self.session.data_to_send()
-        if self.transport is not None:
-            self.transport.write(wire)
+        if self.port.transport is not None:
+            self.port.transport.write(wire)
         record.written_ns = time.monotonic_ns()
         record.cpu_ns = time.thread_time_ns() - cpu_ns
         self.next_request.replied(read_ns, record.start.cycle_us)
-        self._records.append(record)
+        self.answered.records.append(record)
         self.slack.add_urgent(self.path.prepare_step)
         self.slack.add(
             self._account, self.samples.drain, self.samples.arm_cutoff, self._gc.collect,
@@ -286,20 +275,15 @@ class Gateway(Dispatch):
 
     # --- work in the slack -----------------------------------------------------------
     def _account(self) -> bool:
-        """One part of the answered cycles' bookkeeping, oldest first: a record's
-        accounting and hold watchdog, then each of its outputs (telemetry, the
-        recording's parts) in a turn of its own; True while more is left."""
-        if self._outputs:
-            self._outputs.popleft()()
-        elif self._records:
-            record = self._records.popleft()
-            live = record.session == self.path.session and self.path.corrector is not None
-            lost, outputs = self.books.account(record, live)
-            self._outputs.extend(outputs)
-            if lost and not self.ending:
-                self.data_lost(record.request.cycle)
-                self._flush()  # the ALTER_END goes out now, not with the next reply
-        return bool(self._outputs or self._records)
+        """One part of the answered cycles' bookkeeping; True while more is left."""
+        path = self.path  # a record of the live session, which corrects, is watched
+        more, lost = self.answered.step(
+            lambda r: r.session == path.session and path.corrector is not None
+        )
+        if lost is not None and not self.ending:
+            self.data_lost(lost.request.cycle)
+            self._flush()  # the ALTER_END goes out now, not with the next reply
+        return more
 
     # --- samples, timers -------------------------------------------------------------
     def _sample_tick(self) -> None:

@@ -59,7 +59,7 @@ def test_the_loop_accounts_one_part_per_slack_turn(tmp_path: Path):
     try:
         gw.books.begin_session()
         for cycle in (1, 2):
-            gw._records.append(_record(cycle, 10**12 + cycle * 28_000_000))
+            gw.answered.records.append(_record(cycle, 10**12 + cycle * 28_000_000))
         turns = 0
         while True:
             turns += 1
