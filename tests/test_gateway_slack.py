@@ -166,16 +166,20 @@ def test_urgent_items_run_first_and_stay_first_while_they_have_more_to_do():
     assert ran == ["prepare", "prepare", "cut", "account", "account"]
 
 
+def _noting(ran: list[str], name: str):
+    """An item that notes its name in ``ran`` when it runs."""
+
+    def item() -> None:
+        ran.append(name)
+
+    item.__name__ = name
+    return item
+
+
 def test_an_ordinary_item_asked_for_urgently_moves_to_the_front():
     turns, ran = Turns(), []
     slack = Slack(turns)
-
-    def a() -> None:
-        ran.append("a")
-
-    def b() -> None:
-        ran.append("b")
-
+    a, b = _noting(ran, "a"), _noting(ran, "b")
     slack.add(a, b)
     slack.add_urgent(b)
     assert slack.pending == 2
