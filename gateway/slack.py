@@ -109,8 +109,8 @@ class Slack:
 
     def __init__(self, call_soon: Callable[[Callable[[], None]], Any]) -> None:
         self._call_soon = call_soon
+        self._urgent: deque[Work] = deque()  # run before any of the ordinary ones
         self._queue: deque[Work] = deque()
-        self._urgent: set[Work] = set()
         self._scheduled = False
         self.times = SliceTimes()
         #: exceptions per item name
@@ -120,51 +120,48 @@ class Slack:
     def add(self, *work: Work) -> None:
         """Queue ``work`` (each item once) and make sure a turn is scheduled."""
         for item in work:
-            if item not in self._queue:
+            if item not in self._urgent and item not in self._queue:
                 self._queue.append(item)
         self._schedule()
 
     def add_urgent(self, work: Work) -> None:
         """Queue ``work`` ahead of the ordinary items (behind other urgent ones); an
         ordinary item already queued becomes urgent."""
-        if work in self._queue:
-            if work in self._urgent:
-                return
-            self._queue.remove(work)
-        self._urgent.add(work)
-        self._queue.insert(sum(1 for w in self._queue if w in self._urgent), work)
+        if work not in self._urgent:
+            if work in self._queue:
+                self._queue.remove(work)
+            self._urgent.append(work)
         self._schedule()
 
     def _schedule(self) -> None:
-        if not self._scheduled and self._queue:
+        if not self._scheduled and (self._urgent or self._queue):
             self._scheduled = True
             self._call_soon(self.run_one)
 
     @property
     def pending(self) -> int:
-        return len(self._queue)
+        return len(self._urgent) + len(self._queue)
 
     def next_name(self) -> str | None:
         """The name of the item :meth:`run_one` will run next (None: nothing queued)."""
-        return getattr(self._queue[0], "__name__", None) if self._queue else None
+        queue = self._urgent or self._queue
+        return getattr(queue[0], "__name__", None) if queue else None
 
     def run_one(self) -> None:
         """Run the next item (the loop calls this; tests and benches may too)."""
         self._scheduled = False
-        if not self._queue:
+        queue = self._urgent or self._queue
+        if not queue:
             return
         t0, c0 = time.monotonic_ns(), time.thread_time_ns()
-        work = self._queue.popleft()
+        work = queue.popleft()
         name = getattr(work, "__name__", repr(work))
-        urgent = work in self._urgent
-        self._urgent.discard(work)
         try:
-            if work() and work not in self._queue:
-                if urgent:  # more of it before the others
-                    self._urgent.add(work)
-                    self._queue.appendleft(work)
+            if work() and work not in self._urgent and work not in self._queue:
+                if queue is self._urgent:  # more of it before the others
+                    queue.appendleft(work)
                 else:  # more of it after the others
-                    self._queue.append(work)
+                    queue.append(work)
         except Exception as exc:  # isolation: one item's failure must not stop the others
             self._failed(name, exc)
         self.times.record(name, time.monotonic_ns() - t0, time.thread_time_ns() - c0, t0)
@@ -172,7 +169,7 @@ class Slack:
 
     def run_all(self) -> None:
         """Run items until none is queued (not for the live loop: it would not yield)."""
-        while self._queue:
+        while self._urgent or self._queue:
             self.run_one()
 
     def _failed(self, name: str, exc: Exception) -> None:
