@@ -146,17 +146,13 @@ class GatewayRecorder:
     ) -> None:
         self.recorder.write(topic, obj, log_time_ns=log_time_ns)
 
-    def write_cycle(self, record: CycleRecord, state: CycleState, standoff_mm: float) -> None:
-        """The four channels of one answered cycle, and the cell's."""
-        for write in self.cycle_writes(record, state, standoff_mm):
-            write()
-
     def cycle_writes(
         self, record: CycleRecord, state: CycleState, standoff_mm: float
     ) -> list[Callable[[], None]]:
-        """:meth:`write_cycle` in three parts, in order (each 0.1-0.3 ms on this project's
-        VM, so that the loop can read a request between them): the request and the reply,
-        the cycle state and the correction, the cell's channels."""
+        """The writes of one answered cycle's four channels and the cell's, in three parts
+        to run in order (each 0.1-0.3 ms on this project's VM, so that the loop can read a
+        request between them): the request and the reply, the cycle state and the
+        correction, the cell's channels."""
         return [
             partial(self._write_exchange, record),
             partial(self._write_state, record, state, standoff_mm),
