@@ -192,23 +192,24 @@ class Bookkeeping:
 
 class AnsweredCycles:
     """The answered cycles waiting for ``books``, taken one part per :meth:`step`: a
-    record's accounting and hold watchdog (:meth:`Bookkeeping.account`), then each of its
-    outputs (the telemetry, the recording's parts), oldest record first."""
+    record's accounting and hold watchdog (:meth:`Bookkeeping.account`; ``watch``: whether
+    a record's watchdog is kept), then each of its outputs (the telemetry, the recording's
+    parts), oldest record first."""
 
-    def __init__(self, books: Bookkeeping) -> None:
-        self.books = books
+    def __init__(self, books: Bookkeeping, watch: Callable[[CycleRecord], bool]) -> None:
+        self.books, self.watch = books, watch
         self.records: deque[CycleRecord] = deque()
         self._outputs: deque[Callable[[], None]] = deque()  # of the record taken last
 
-    def step(self, watch: Callable[[CycleRecord], bool]) -> tuple[bool, CycleRecord | None]:
-        """One part (``watch``: whether a record's hold watchdog is kept); returns whether
-        more is left, and the record whose accounting found the data lost (else None)."""
+    def step(self) -> tuple[bool, CycleRecord | None]:
+        """One part; returns whether more is left, and the record whose accounting found
+        the data lost (else None)."""
         lost = None
         if self._outputs:
             self._outputs.popleft()()
         elif self.records:
             record = self.records.popleft()
-            gone, outputs = self.books.account(record, watch(record))
+            gone, outputs = self.books.account(record, self.watch(record))
             self._outputs.extend(outputs)
             lost = record if gone else None
         return bool(self._outputs or self.records), lost

@@ -110,7 +110,10 @@ class Gateway(Dispatch):
             self.intake, self.samples.poll, lambda s, f: self._loop.call_later(s, f),
             self._answer_now, config.lockstep_wait_ms / 1000.0, SAMPLE_WAIT_POLL_S,
         )  # fmt: skip
-        self.answered = AnsweredCycles(self.books)
+        path = self.path  # a record of the live session, which corrects, is watched
+        self.answered = AnsweredCycles(
+            self.books, lambda r: r.session == path.session and path.corrector is not None
+        )
         self._gc = GarbageCollection()
         self._started_mono = time.monotonic()
         self._max_age_ns = int(config.max_age_ms * 1e6)
@@ -276,10 +279,7 @@ class Gateway(Dispatch):
     # --- work in the slack -----------------------------------------------------------
     def _account(self) -> bool:
         """One part of the answered cycles' bookkeeping; True while more is left."""
-        path = self.path  # a record of the live session, which corrects, is watched
-        more, lost = self.answered.step(
-            lambda r: r.session == path.session and path.corrector is not None
-        )
+        more, lost = self.answered.step()
         if lost is not None and not self.ending:
             self.data_lost(lost.request.cycle)
             self._flush()  # the ALTER_END goes out now, not with the next reply
