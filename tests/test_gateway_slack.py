@@ -27,16 +27,34 @@ class Turns:
         return n
 
 
+def _noting(ran: list[str], name: str):
+    """An item that notes its name in ``ran`` when it runs."""
+
+    def item() -> None:
+        ran.append(name)
+
+    item.__name__ = name
+    return item
+
+
+def _parts(ran: list[str], name: str, parts: int):
+    """An item of ``parts`` parts: it notes its name in ``ran`` and has more to do (True)
+    until its last part."""
+    done = [0]
+
+    def item() -> bool:
+        ran.append(name)
+        done[0] += 1
+        return done[0] < parts
+
+    item.__name__ = name
+    return item
+
+
 def test_items_run_one_per_turn_in_order_and_are_queued_once():
     turns, ran = Turns(), []
     slack = Slack(turns)
-
-    def a() -> None:
-        ran.append("a")
-
-    def b() -> None:
-        ran.append("b")
-
+    a, b = _noting(ran, "a"), _noting(ran, "b")
     slack.add(a, b)
     slack.add(a)  # already queued
     assert ran == [] and slack.pending == 2
@@ -47,16 +65,7 @@ def test_items_run_one_per_turn_in_order_and_are_queued_once():
 def test_an_item_with_more_to_do_goes_behind_the_others():
     turns, ran = Turns(), []
     slack = Slack(turns)
-    left = [3]
-
-    def long() -> bool:
-        ran.append("long")
-        left[0] -= 1
-        return left[0] > 0
-
-    def short() -> None:
-        ran.append("short")
-
+    long, short = _parts(ran, "long", 3), _noting(ran, "short")
     slack.add(long, short)
     turns.run()
     assert ran == ["long", "short", "long", "long"]
@@ -143,20 +152,8 @@ def test_urgent_items_run_first_and_stay_first_while_they_have_more_to_do():
     the preparation's two halves run back to back right after the reply."""
     turns, ran = Turns(), []
     slack = Slack(turns)
-    halves = [2]
-
-    def prepare() -> bool:
-        ran.append("prepare")
-        halves[0] -= 1
-        return halves[0] > 0
-
-    def cut() -> None:
-        ran.append("cut")
-
-    def account() -> bool:
-        ran.append("account")
-        return len([r for r in ran if r == "account"]) < 2
-
+    prepare, cut = _parts(ran, "prepare", 2), _noting(ran, "cut")
+    account = _parts(ran, "account", 2)
     slack.add(account)
     slack.add_urgent(prepare)
     slack.add_urgent(cut)
@@ -164,16 +161,6 @@ def test_urgent_items_run_first_and_stay_first_while_they_have_more_to_do():
     assert slack.pending == 3 and slack.next_name() == "prepare"
     turns.run()
     assert ran == ["prepare", "prepare", "cut", "account", "account"]
-
-
-def _noting(ran: list[str], name: str):
-    """An item that notes its name in ``ran`` when it runs."""
-
-    def item() -> None:
-        ran.append(name)
-
-    item.__name__ = name
-    return item
 
 
 def test_an_ordinary_item_asked_for_urgently_moves_to_the_front():
