@@ -318,6 +318,7 @@ class Gateway(Dispatch):
             **self.intake.summary(),
             **with_stalled_ms(self.stall, self.slack.summary()),
             **self._trim.summary(),
+            loop_yields=self.times.yields,
         )
 
 
