@@ -111,8 +111,8 @@ class LoopTimes:
 
     @classmethod
     def of(cls, timing_log: str, realtime_priority: int, slack) -> LoopTimes:
-        """The gateway's: a log at ``timing_log`` (empty: none), the pause under
-        SCHED_FIFO (``realtime_priority`` > 0)."""
+        """The gateway's: a log at ``timing_log`` (empty: none), the pauses after a read's
+        replies and after 1 ms of work under SCHED_FIFO (``realtime_priority`` > 0)."""
         log = TimingLog(timing_log) if timing_log else None
         fifo = realtime_priority > 0
         return cls(
