@@ -88,7 +88,7 @@ def read_timing_log(path: str | Path) -> list[dict[str, int]]:
 
 class LoopTimes:
     """The loop thread's own times for ``log`` (None: no log, whose flush goes to
-    ``slack``): when it last finished a callback and which (:meth:`done`; the callbacks
+    ``slack``): when it last finished a callback and which (:meth:`_end`; the callbacks
     go through :meth:`timed`, :meth:`run` and :meth:`reader`), their values at the read
     of a request, the pause after a read's replies (``after_reply_s``, 0: none) and the
     pause after :data:`BUSY_LIMIT_NS` of callbacks back to back (``busy_yield_s``, 0:
@@ -120,20 +120,13 @@ class LoopTimes:
             busy_yield_s=BUSY_YIELD_S if fifo else 0.0,
         )  # fmt: skip
 
-    def done(self, name: str) -> None:
-        """A callback named ``name`` ends: the loop is free (noted for the log only: without
-        one, nothing reads it, and the reply path's read ends here too)."""
-        if self.log is not None:
-            self.idle_ns, self.idle_after = time.monotonic_ns(), name
-
     def timed(self, name: str, callback: Callable[[], None]) -> None:
         """Run ``callback`` (a timer's), then note the loop free after ``name``."""
         self._begin()
         try:
             callback()
         finally:
-            self.done(name)
-            self._end()
+            self._end(name)
 
     def reader(self, on_data: Callable[[bytes, int], None]) -> Callable[[bytes, int], None]:
         """``on_data`` noting when the loop was last free before each read, pausing after
@@ -146,8 +139,7 @@ class LoopTimes:
                 on_data(data, read_ns)
             finally:
                 self.leave_cpu_after_reply()
-                self.done("read")
-                self._end()
+                self._end("read")
 
         return read
 
@@ -158,8 +150,7 @@ class LoopTimes:
         try:
             work()
         finally:
-            self.done(name)
-            self._end()
+            self._end(name)
 
     def replied(self, cycle: int, read_ns: int, written_ns: int) -> None:
         """A reply was written: its line queued, its flush handed to the slack."""
@@ -185,11 +176,15 @@ class LoopTimes:
         if now - self._end_ns > IDLE_GAP_NS:
             self._busy_from_ns = now
 
-    def _end(self) -> None:
-        """A callback ended: after :data:`BUSY_LIMIT_NS` of callbacks back to back, sleep
-        ``busy_yield_s``, so that the kernel's normal-priority work woken on this CPU
-        (the request's bytes on their way to the port) runs before the loop goes on."""
+    def _end(self, name: str) -> None:
+        """A callback named ``name`` ended: the loop is free (noted for the log only:
+        without one, nothing reads it); after :data:`BUSY_LIMIT_NS` of callbacks back to
+        back, sleep ``busy_yield_s``, so that the kernel's normal-priority work woken on
+        this CPU (the request's bytes on their way to the port) runs before the loop goes
+        on."""
         now = self.clock()
+        if self.log is not None:
+            self.idle_ns, self.idle_after = now, name
         if self.busy_yield_s and now - self._busy_from_ns >= BUSY_LIMIT_NS:
             time.sleep(self.busy_yield_s)
             self.yields += 1
