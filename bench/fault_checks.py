@@ -9,7 +9,7 @@ import math
 from collections.abc import Callable
 from pathlib import Path
 
-from bench.loop_harness import RECORDING_LOSS_S, LoopRun
+from bench.loop_run import RECORDING_LOSS_S, LoopRun
 
 TOTAL_CAP_MM = 10.0  # the gateway's default total_cap_mm (gateway/config.py)
 TOTAL_CAP_DEG = 4.5

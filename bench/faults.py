@@ -54,7 +54,8 @@ from bench.fault_injections import (
     set_fields,
     signal,
 )
-from bench.loop_harness import ROBOT, Loop, LoopRun, LoopSpec
+from bench.loop_harness import ROBOT, Loop
+from bench.loop_run import LoopRun, LoopSpec
 
 FAULT_AT_CYCLE = 120  # ALTER cycles the gateway has answered when the harness injects
 #: the same moment for the emulator's own fault flags, which count controller cycles from
@@ -184,8 +185,9 @@ def run_fault(fault: Fault, tmp: Path) -> Row:
     why = fault.expect(run) + failures
     if fault.inject is not None and not injected.is_set() and not failures:
         why.append(f"the fault was never injected (run ended before cycle {fault.at_cycle})")
-    if run.exit_codes.get("gateway") not in (0, None) and "gateway" not in fault.name:
-        why.append(f"gateway exited {run.exit_codes['gateway']}")
+    problem = run.exit_problem("gateway")
+    if problem and "gateway" not in fault.name:
+        why.append(problem)
     problems = [recording_problem(p, run.must_hold.get(p)) for p in run.recordings]
     why += [p for p in problems if p]
     complete = not any(problems)

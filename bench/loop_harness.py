@@ -21,23 +21,20 @@ import sys
 import threading
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 from bench.faulty_line import FaultyLine
+from bench.loop_run import RECORDING_LOSS_S, LoopRun, LoopSpec
 from valter.bus import free_port
 from valter.children import Children
-from valter.paths import Cylinder, circles_program
+from valter.paths import Cylinder, ScanProgram, circles_program
 
 BIN = Path(sys.executable).parent
 ROBOT = "puma"
 SENSOR_KEY = f"valter/{ROBOT}/sensor/ultrasound/ultrasound0"
 CYLINDER = Cylinder()
 WORKPIECE = json.dumps(CYLINDER.workpiece().to_dict())
-#: what a SIGKILLed gateway's recording may lose: the messages of its last second (the
-#: recorder flushes a chunk once its oldest message is 0.5 s old; src/valter/recording/writer.py)
-RECORDING_LOSS_S = 1.0
 
 
 def endpoint(port: int) -> str:
@@ -65,51 +62,6 @@ def repeated(text: str, times: int) -> str:
     )
 
 
-@dataclass
-class LoopSpec:
-    """One run of the loop. Extra arguments go to each process as given."""
-
-    clock: str = "lockstep"
-    rings: int = 1
-    points: int = 24
-    speed: float = 20.0
-    relay: bool = True
-    #: run the scan (APPRO, ALTON, the rings, ALTOFF, DEPARTS) this many times, in a FOR loop
-    repeat: int = 1
-    #: the probe signs its samples and the gateway checks them (keys from `valter keys init`)
-    signed: bool = True
-    emulator_args: tuple[str, ...] = ()
-    sensor_args: tuple[str, ...] = ()
-    gateway_args: tuple[str, ...] = ()
-    timeout_s: float = 120.0
-
-
-@dataclass
-class LoopRun:
-    """What a run left: the gateway's summary (None if it gave none), the emulator's
-    events and summary, the recording, the relay's counts, each process's exit code."""
-
-    summary: dict[str, Any] | None
-    events: list[dict[str, Any]]
-    emulator_summary: dict[str, Any] | None
-    recording: Path
-    #: every recording of the run, the killed gateway's first (``recording`` is the last)
-    recordings: list[Path]
-    #: for the recording of each SIGKILLed gateway, the cycles it must hold: those whose
-    #: telemetry the harness had received ``RECORDING_LOSS_S`` before the kill
-    must_hold: dict[Path, int]
-    line: dict[str, dict[str, int]]
-    exit_codes: dict[str, int | None]
-    notes: list[str] = field(default_factory=list)
-
-    def controller_misses(self) -> list[int]:
-        """Cycles whose due reply the controller did not have (its own view)."""
-        return [e["cycle"] for e in self.events if e.get("event") == "reply_missed"]
-
-    def controller_errors(self) -> list[str]:
-        return [str(e.get("name")) for e in self.events if e.get("event") == "error"]
-
-
 def run_keys(folder: Path) -> tuple[Path, Path]:
     """A key store made in ``folder`` for one run: the probe's HMAC key file and the
     gateway's role folder."""
@@ -117,6 +69,46 @@ def run_keys(folder: Path) -> tuple[Path, Path]:
 
     keys = init_keystore(folder, ROBOT, ["ultrasound/ultrasound0"])
     return keys.sample_keys("sensor.ultrasound.ultrasound0"), keys.role_dir("gateway")
+
+
+def emulator_argv(
+    s: LoopSpec, program: ScanProgram, program_file: Path, link: Path, ports: dict[str, int]
+) -> list[str]:
+    """The emulator of a run: ``program`` from ``program_file``, its pty behind ``link``."""
+    tool = ",".join(f"{v:g}" for v in program.tool.as_tuple())
+    return [
+        # the gateway opens the link's name, not /dev/pts/N: once this emulator is
+        # gone the kernel gives its number to the next pty, another run's
+        str(BIN / "valter-emulator"), "--pty", "--pty-link", str(link), "--clock", s.clock,
+        "--program", str(program_file), "--execute", program.name, f"--tool={tool}",
+        "--no-wrist-limits", "--robot", ROBOT, "--exit-when-done", "--json-events",
+        "--listen", endpoint(ports["emulator"]), *s.emulator_args,
+    ]  # fmt: skip
+
+
+def sensor_argv(s: LoopSpec, ports: dict[str, int], keys: tuple[str, ...]) -> list[str]:
+    """The ultrasound plugin of a run, its probe 3 mm off the cylinder and tilted 1 degree,
+    signing with ``keys`` (its key flags, or none)."""
+    return [
+        str(BIN / "valter-sensor-ultrasound"), "--robot", ROBOT,
+        "--connect", endpoint(ports["emulator"]), "--listen", endpoint(ports["sensor"]),
+        "--workpiece", WORKPIECE, "--offset", "3,0,0", "--tilt", "0,1", "--beam-dir=-1,0,0",
+        *keys, "--connect", endpoint(ports["harness"]), *s.sensor_args,
+    ]  # fmt: skip
+
+
+def gateway_argv(
+    s: LoopSpec, ports: dict[str, int], port: str, recording: Path, keys: tuple[str, ...]
+) -> list[str]:
+    """The gateway of a run on serial ``port``, recording to ``recording``, verifying with
+    ``keys`` (its key store flag, or none)."""
+    return [
+        sys.executable, "-m", "gateway.cli", "--port", port, "--clock", s.clock,
+        "--robot", ROBOT, "--connect", endpoint(ports["emulator"]),
+        "--connect", endpoint(ports["sensor"]), "--listen", endpoint(ports["gateway"]),
+        "--record", str(recording), "--json-summary", *keys,
+        "--connect", endpoint(ports["harness"]), *s.gateway_args,
+    ]  # fmt: skip
 
 
 class Loop:
@@ -159,20 +151,10 @@ class Loop:
         )
         program_file = self.tmp / f"{self.name}.v2"
         program_file.write_text(repeated(program.text, s.repeat))
-        tool = ",".join(f"{v:g}" for v in program.tool.as_tuple())
         self._listen()
-        harness = ("--connect", endpoint(self.ports["harness"]))
+        link = self.tmp / f"{self.name}.pty"
         emulator = self._spawn(
-            "emulator",
-            [
-                # the gateway opens the link's name, not /dev/pts/N: once this emulator is
-                # gone the kernel gives its number to the next pty, another run's
-                str(BIN / "valter-emulator"), "--pty",
-                "--pty-link", str(self.tmp / f"{self.name}.pty"), "--clock", s.clock,
-                "--program", str(program_file), "--execute", program.name, f"--tool={tool}",
-                "--no-wrist-limits", "--robot", ROBOT, "--exit-when-done", "--json-events",
-                "--listen", endpoint(self.ports["emulator"]), *s.emulator_args,
-            ],
+            "emulator", emulator_argv(s, program, program_file, link, self.ports),
             stdout=subprocess.PIPE,
         )  # fmt: skip
         assert emulator.stdout is not None
@@ -192,28 +174,9 @@ class Loop:
             self.sensor_key_file, gateway_store = run_keys(self.tmp / f"{self.name}-keys")
             sensor_keys = ("--sample-key", str(self.sensor_key_file))
             gateway_keys = ("--keystore", str(gateway_store))
-        self._spawn(
-            "sensor",
-            [
-                str(BIN / "valter-sensor-ultrasound"), "--robot", ROBOT,
-                "--connect", endpoint(self.ports["emulator"]),
-                "--listen", endpoint(self.ports["sensor"]), "--workpiece", WORKPIECE,
-                "--offset", "3,0,0", "--tilt", "0,1", "--beam-dir=-1,0,0", *sensor_keys,
-                *harness, *s.sensor_args,
-            ],
-        )  # fmt: skip
-        self._spawn(
-            "gateway",
-            [
-                sys.executable, "-m", "gateway.cli", "--port", port, "--clock", s.clock,
-                "--robot", ROBOT, "--connect", endpoint(self.ports["emulator"]),
-                "--connect", endpoint(self.ports["sensor"]),
-                "--listen", endpoint(self.ports["gateway"]),
-                "--record", str(self.recording), "--json-summary", *gateway_keys,
-                *harness, *s.gateway_args,
-            ],
-            stdout=subprocess.PIPE,
-        )  # fmt: skip
+        self._spawn("sensor", sensor_argv(s, self.ports, sensor_keys))
+        gateway = gateway_argv(s, self.ports, port, self.recording, gateway_keys)
+        self._spawn("gateway", gateway, stdout=subprocess.PIPE)
         return self
 
     def _listen(self) -> None:
@@ -241,10 +204,14 @@ class Loop:
         ``<run>-<name>-2.log``, so the first's log stays; :class:`valter.children.Children`:
         it dies with this process, and :meth:`close` stops it)."""
         self.starts[name] = self.starts.get(name, 0) + 1
-        log = f"{self.name}-{name}" + ("" if self.starts[name] == 1 else f"-{self.starts[name]}")
-        proc = self._children.start(log, argv, stdout)
+        proc = self._children.start(self._log_name(name), argv, stdout)
         self.procs[name] = proc
         return proc
+
+    def _log_name(self, name: str) -> str:
+        """The log of the latest ``name`` started: ``<run>-<name>``, ``<run>-<name>-2``..."""
+        n = self.starts[name]
+        return f"{self.name}-{name}" + ("" if n == 1 else f"-{n}")
 
     def _read_events(self) -> None:
         stdout = self.procs["emulator"].stdout
@@ -321,9 +288,7 @@ class Loop:
     # --- end -----------------------------------------------------------------------------
     def finish(self, notes: Callable[[], list[str]] | None = None) -> LoopRun:
         emulator = self.procs["emulator"]
-        try:
-            emulator.wait(timeout=self.spec.timeout_s)
-        except subprocess.TimeoutExpired:
+        if not self._wait_for_the_program(emulator):
             emulator.send_signal(signal.SIGTERM)
             emulator.wait(timeout=10)
         if self._reader is not None:
@@ -349,8 +314,34 @@ class Loop:
             must_hold=dict(self.must_hold),
             line=line,
             exit_codes={n: p.poll() for n, p in self.procs.items()},
+            exit_reasons=self._exit_reasons(),
             notes=[*self.notes, *(notes() if notes else [])],
         )
+
+    def _wait_for_the_program(self, emulator: subprocess.Popen) -> bool:
+        """Wait up to the spec's time-out for the emulator's program to end; False at the
+        time-out, or as soon as the gateway has failed (it exited with an error: nobody
+        answers the controller, which would wait out the time-out for nothing)."""
+        deadline = time.monotonic() + self.spec.timeout_s
+        while time.monotonic() < deadline:
+            try:
+                emulator.wait(timeout=0.5)
+                return True
+            except subprocess.TimeoutExpired:
+                code = self.procs["gateway"].poll()
+                if code is not None and code > 0:
+                    return False
+        return False
+
+    def _exit_reasons(self) -> dict[str, str]:
+        reasons = {}
+        for name, proc in self.procs.items():
+            if proc.poll() not in (0, None):
+                tail = self._children.log_tail(self._log_name(name), 30)
+                lines = [ln for ln in tail.splitlines() if ln.strip()]
+                if lines:
+                    reasons[name] = lines[-1][:400]
+        return reasons
 
     def close(self) -> None:
         self._children.stop()

@@ -34,7 +34,8 @@ import numpy as np
 
 from bench.faults import write_doc
 from bench.gateway_rig import RT_PRIORITY, realtime_flags
-from bench.loop_harness import Loop, LoopSpec
+from bench.loop_harness import Loop
+from bench.loop_run import LoopSpec
 
 WINDOW_S = 600.0
 SAMPLE_EVERY_S = 60.0

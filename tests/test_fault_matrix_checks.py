@@ -10,7 +10,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from bench.fault_checks import gateway_relinked, recording_problem
-from bench.loop_harness import LoopRun
+from bench.loop_run import LoopRun
 from valter.recording import Recorder
 
 CYCLE_SCHEMA = {"type": "object", "properties": {"cycle": {"type": "integer"}}}
