@@ -10,8 +10,10 @@ listener discover and connect to one another.
 from __future__ import annotations
 
 import argparse
+import collections
 import json
 import socket
+import time
 from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -30,8 +32,44 @@ ENDPOINT = Text(r"[a-z0-9]+/\S+", "an endpoint PROTOCOL/ADDRESS like tcp/127.0.0
 _ENDPOINT_CHECK = ENDPOINT.checker()
 
 
+#: how long a port :func:`free_port` gave stays reserved: time enough for the process it
+#: was meant for to start and bind it (a gateway's imports take 1-2 s on a loaded machine)
+PORT_RESERVED_S = 60.0
+#: at most this many held at once (each holds a descriptor); the oldest goes first
+PORT_RESERVATIONS_MAX = 256
+_reserved: collections.deque[tuple[float, socket.socket]] = collections.deque()
+
+
 def free_port(host: str = "127.0.0.1") -> int:
-    """A TCP port on ``host`` that was free a moment ago (bind to port 0, read, close)."""
+    """A TCP port on ``host`` that was free a moment ago, and that no ``free_port`` call of
+    this or another process on this machine gives out again for :data:`PORT_RESERVED_S`.
+
+    The kernel draws a port bound to 0 from one range for every process, and the port is
+    free again once the probe closes, so two calls (two ports for one run, or two test
+    runs side by side) could both be given it and the second listener fail with "Address
+    already in use". Each answer is claimed by binding the abstract Unix socket name
+    ``valter-port-<port>`` (Linux: no file, gone when the holder closes or exits), and a
+    port another call holds is skipped."""
+    now = time.monotonic()
+    while _reserved and (
+        now - _reserved[0][0] > PORT_RESERVED_S or len(_reserved) >= PORT_RESERVATIONS_MAX
+    ):
+        _reserved.popleft()[1].close()
+    for _ in range(64):
+        port = _probe(host)
+        claim = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
+        try:
+            claim.bind(f"\0valter-port-{port}")
+        except OSError:  # another call holds it
+            claim.close()
+            continue
+        _reserved.append((now, claim))
+        return port
+    raise OSError(f"no free TCP port on {host}: 64 probes were each held by another call")
+
+
+def _probe(host: str) -> int:
+    """A port the kernel gives to a bind to port 0 on ``host``, closed again."""
     with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as sock:
         sock.bind((host, 0))
         return int(sock.getsockname()[1])
