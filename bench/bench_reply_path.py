@@ -41,6 +41,9 @@ class _Line:
     def write(self, data: bytes) -> None:
         self.out += data
 
+    def read_now(self) -> bytes:
+        return b""  # the harness hands each request to the gateway itself
+
     def close(self) -> None:
         pass
 

@@ -5,8 +5,11 @@ Per CYCLE_REQUEST, nothing else before the write: the request's last byte is rea
 checked before the request, never waiting; lockstep: the one tagged with the request's
 cycle, waiting at most ``lockstep_wait_ms``) -> :meth:`gateway.reply.ReplyPath.on_request`
 -> the reply is written (``written_ns``) -> its :class:`gateway.records.CycleRecord` is
-handed on. Once every request of the read is answered (and, under SCHED_FIFO, after a
-0.2 ms pause that leaves the CPU to the kernel's work carrying the replies: gateway.timing_log),
+handed on. A read of two or more requests (a backlog, after a stall) is first followed by
+the reads of what else is waiting, so the replies that can only be misses are left out
+(CYC-9, :mod:`gateway.backlog`). Once every request of the read is answered (and, under
+SCHED_FIFO, after a 0.2 ms pause that leaves the CPU to the kernel's work carrying the
+replies: gateway.timing_log),
 :class:`gateway.slack.Slack` runs the rest one item per loop turn, each isolated: the
 next cycle's preparation, the bookkeeping (:class:`gateway.bookkeeping.Bookkeeping`), the
 samples (polled and checked), a garbage collection, the status queries and the recording's
@@ -34,6 +37,7 @@ import time
 from collections.abc import Callable
 from typing import TYPE_CHECKING, Any
 
+from gateway.backlog import gather
 from gateway.bookkeeping import AnsweredCycles, Bookkeeping
 from gateway.config import GatewayConfig
 from gateway.correction import Measurement
@@ -223,7 +227,11 @@ class Gateway(Dispatch):
 
     def _on_data(self, data: bytes, read_ns: int) -> None:
         try:
-            self.handle(self.session.feed(data, read_ns / 1e9), read_ns)
+            reads = [(self.session.feed_ns(data, read_ns), read_ns)]
+            if self.config.clock != "lockstep" and self.port.transport is not None:
+                reads = gather(*reads[0], self.port.transport.read_now, self.session.feed_ns)
+            for events, at_ns in reads:  # a backlog is read whole first (gateway.backlog)
+                self.handle(events, at_ns)
         finally:
             self._flush()
 

@@ -99,6 +99,10 @@ class HostSession:
         """Bytes read from the line at ``now`` -> application events, in order."""
         return self._events(self.link.receive(data, now), now)
 
+    def feed_ns(self, data: bytes, read_ns: int) -> list[SessionEvent]:
+        """:meth:`feed` with the read time in monotonic nanoseconds."""
+        return self.feed(data, read_ns / 1e9)
+
     def tick(self, now: float) -> list[SessionEvent]:
         return self._events(self.link.tick(now), now)
 

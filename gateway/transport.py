@@ -55,13 +55,20 @@ class SerialTransport:
 
     def _readable(self) -> None:
         now = time.monotonic_ns()
-        try:
-            data = self._read()
-        except LineError as exc:
-            self._lost(exc)
-            return
+        data = self.read_now()
         if data:
             self._on_data(data, now)
+
+    def read_now(self) -> bytes:
+        """What is waiting on the line now, without blocking (b"": nothing, or the line
+        was lost: ``on_lost`` has been called)."""
+        if self._closed:
+            return b""
+        try:
+            return self._read()
+        except LineError as exc:
+            self._lost(exc)
+            return b""
 
     def _poll_tick(self) -> None:
         if self._closed:
