@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
+from typing import Protocol
 
 from valter.protocol import CycleRequest
 
@@ -62,3 +63,33 @@ def gather(
         read_ns = clock()
         out.append((feed(data, read_ns), read_ns))
     return out
+
+
+class Readable(Protocol):
+    def read_now(self) -> bytes: ...
+
+
+class RequestReads:
+    """What the loop's data callback hands on: the session's events of its read and, on
+    the wall clock, of the reads :func:`gather` adds after a backlog (counted as
+    ``backlog_reads`` when they brought bytes). ``feed(data, read_ns)``: the session's
+    events; ``line()``: the open line, or None."""
+
+    def __init__(
+        self,
+        feed: Callable[[bytes, int], list],
+        line: Callable[[], Readable | None],
+        wall_clock: bool,
+        count: Callable[[str], None],
+    ) -> None:
+        self.feed, self.line, self.wall_clock, self.count = feed, line, wall_clock, count
+
+    def of(self, data: bytes, read_ns: int) -> list[tuple[list, int]]:
+        """The events of the read of ``data`` at ``read_ns``, then of any that follow it."""
+        reads = [(self.feed(data, read_ns), read_ns)]
+        line = self.line()
+        if self.wall_clock and line is not None:
+            reads = gather(*reads[0], line.read_now, self.feed)
+            if len(reads) > 1:
+                self.count("backlog_reads")
+        return reads

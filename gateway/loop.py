@@ -37,7 +37,7 @@ import time
 from collections.abc import Callable
 from typing import TYPE_CHECKING, Any
 
-from gateway.backlog import gather
+from gateway.backlog import RequestReads
 from gateway.bookkeeping import AnsweredCycles, Bookkeeping
 from gateway.config import GatewayConfig
 from gateway.correction import Measurement
@@ -100,6 +100,8 @@ class Gateway(Dispatch):
             config, self.books, self.times.reader(self._on_data), self._port_opened,
             self._port_lost, lambda: self._stop is None or self._stop.is_set(), self.request_stop,
         )  # fmt: skip
+        self.reads = RequestReads(self.session.feed_ns, lambda: self.port.transport,
+                                  config.clock != "lockstep", self.books.count)  # fmt: skip
         self._stop: asyncio.Event | None = None
         self._alter_ended: asyncio.Event | None = None
         self._timer: asyncio.TimerHandle | None = None
@@ -227,10 +229,7 @@ class Gateway(Dispatch):
 
     def _on_data(self, data: bytes, read_ns: int) -> None:
         try:
-            reads = [(self.session.feed_ns(data, read_ns), read_ns)]
-            if self.config.clock != "lockstep" and self.port.transport is not None:
-                reads = gather(*reads[0], self.port.transport.read_now, self.session.feed_ns)
-            for events, at_ns in reads:  # a backlog is read whole first (gateway.backlog)
+            for events, at_ns in self.reads.of(data, read_ns):  # a backlog: gateway.backlog
                 self.handle(events, at_ns)
         finally:
             self._flush()

@@ -4,7 +4,9 @@ request k once k + L has come) sees the whole backlog before any of it is answer
 
 from __future__ import annotations
 
-from gateway.backlog import GATHER_LIMIT_NS, GATHER_PAUSE_S, gather
+import time
+
+from gateway.backlog import GATHER_LIMIT_NS, GATHER_PAUSE_S, RequestReads, gather
 from tests.test_protocol_v2_rules import deliver, host_on_link
 from valter import protocol
 
@@ -81,3 +83,23 @@ def test_after_a_stall_only_the_replies_that_can_still_count_are_sent() -> None:
     assert [r.cycle for r in requests] == list(range(5, 11))
     answerable = [r.cycle for r in requests if host.refusal(r) is None]
     assert answerable == list(range(11 - lead, 11))
+
+
+def test_the_loop_gathers_on_the_wall_clock_only_and_counts_what_it_gathered() -> None:
+    counted: list[str] = []
+
+    class Line:
+        def __init__(self) -> None:
+            self.waiting = [b"\x07"]
+
+        def read_now(self) -> bytes:
+            return self.waiting.pop(0) if self.waiting else b""
+
+    line = Line()
+    lockstep = RequestReads(feed_as_requests, lambda: line, False, counted.append)
+    assert len(lockstep.of(b"\x05\x06", 1)) == 1 and line.waiting == [b"\x07"]
+    wall = RequestReads(feed_as_requests, lambda: line, True, counted.append)
+    now = time.monotonic_ns()  # the time of the read: gathering stops 1 ms after it
+    assert [[r.cycle for r in ev] for ev, _ in wall.of(b"\x05\x06", now)] == [[5, 6], [7]]
+    assert counted == ["backlog_reads"]
+    assert len(wall.of(b"\x08", time.monotonic_ns())) == 1 and counted == ["backlog_reads"]
