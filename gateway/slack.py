@@ -193,10 +193,23 @@ class Slack:
         return {**self.times.summary(), "work_errors": dict(self.errors)}
 
 
+#: a full collection every this many replies (60 s at 4 ms cycles, 7 min at 28 ms)
+FULL_COLLECTION_EVERY = 15_000
+
+
 class GarbageCollection:
     """Garbage collection as slack work (automatic collection is off in the gateway):
-    young objects after every reply, the middle generation every 10th, all every 1000th,
-    none inside a reply."""
+    young objects after every reply, the middle generation every 10th, all every
+    :data:`FULL_COLLECTION_EVERY`-th, none inside a reply.
+
+    A full collection is rare because it costs far more than its few objects (the start-up
+    ones are frozen: gateway.loop): in a 4 ms run of bench.bench_controller_view each took
+    0.63-0.99 ms for about 300 objects and freed none (a scratch log of every one, 120 s);
+    in a slower phase of this VM, with one every 1000th reply (4 s), the loop was busy
+    9.6-19 ms after a reply seven times in 22 s, each time ending with a full collection,
+    and those were 7 of the 8 misses of that ten-minute run that no stall explained.
+    Python's full collection also empties its free lists, giving memory back, which may
+    cost more on a busy host than the traversal."""
 
     def __init__(self) -> None:
         self.replies = 0
@@ -204,4 +217,4 @@ class GarbageCollection:
     def collect(self) -> None:
         self.replies += 1
         n = self.replies
-        gc.collect(2 if n % 1000 == 0 else 1 if n % 10 == 0 else 0)
+        gc.collect(2 if n % FULL_COLLECTION_EVERY == 0 else 1 if n % 10 == 0 else 0)
