@@ -87,8 +87,8 @@ def emulator_argv(
 
 
 def sensor_argv(s: LoopSpec, ports: dict[str, int], keys: tuple[str, ...]) -> list[str]:
-    """The ultrasound plugin of a run, its probe 3 mm off the cylinder and tilted 1 degree,
-    signing with ``keys`` (its key flags, or none)."""
+    """The ultrasound plugin of a run, its true cylinder 3 mm from the nominal one in WORLD
+    X and tilted 1 degree about WORLD Y, signing with ``keys`` (its key flags, or none)."""
     return [
         str(BIN / "valter-sensor-ultrasound"), "--robot", ROBOT,
         "--connect", endpoint(ports["emulator"]), "--listen", endpoint(ports["sensor"]),
