@@ -206,8 +206,8 @@ class GarbageCollection:
     ones are frozen: gateway.loop): in a 4 ms run of bench.bench_controller_view each took
     0.63-0.99 ms for about 300 objects and freed none (a scratch log of every one, 120 s);
     in a slower phase of this VM, with one every 1000th reply (4 s), the loop was busy
-    9.6-19 ms after a reply seven times in 22 s, each time ending with a full collection,
-    and those were 7 of the 8 misses of that ten-minute run that no stall explained.
+    9.6-19 ms after a reply five times in 22 s, each time ending with a full collection,
+    and those spans cost 7 of the 8 misses of that ten-minute run that no stall explained.
     Python's full collection also empties its free lists, giving memory back, which may
     cost more on a busy host than the traversal."""
 
