@@ -52,7 +52,7 @@ def gather(
     :data:`GATHER_LIMIT_NS` after ``first_ns``. ``read``: what is waiting now, without
     blocking (b"": nothing); ``feed(data, read_ns)``: the session's events for it."""
     out = [(first, first_ns)]
-    if requests_in(first) < 2:
+    if len(first) < 2 or requests_in(first) < 2:  # the steady state: no count per read
         return out
     end = first_ns + GATHER_LIMIT_NS
     while clock() < end:
