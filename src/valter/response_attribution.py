@@ -45,6 +45,11 @@ one cause, the first that applies:
    request (19.8 ms), so the replies to a backlog of requests drained after a stall
    queue behind one another, and the REPs and ACKs that the late acknowledgements draw
    join the same stretch (the line was never free since the stall's miss).
+   The time the host spent in the window on replies a stall left with no chance counts
+   as stalled too (:mod:`valter.stall_backlog`): after a stall the controller sends the
+   requests of the cycles it missed back to back, CYC-9 makes the host answer each one it
+   reads before the request L cycles later, and those that came after their due time
+   (less the limit) delay the replies behind them that could still be on time.
 2. ``controller_late`` (misses only): the controller sent its request more than
    :data:`REQUEST_SLACK_S` after it planned to, by more than its stalls explain.
 3. otherwise the largest part of the window (for a missing reply: ``no_reply``).
@@ -62,6 +67,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from valter.stall_backlog import StallBacklog
 from valter.stall_spans import Spans
 
 #: a response longer than this (s) gets a cause (issue 9: p99 at or below 1 ms)
@@ -233,21 +239,27 @@ def attribute(
     run_start: float | None = None,
     own_cpu: Spans | None = None,
     behind_stalled_reply: bool = False,
+    backlog: StallBacklog | None = None,
 ) -> Attribution:
     """Attribute one cycle (module docstring). ``stalls``: stall spans; ``frames``
     every frame the controller received, sorted by last byte (``lasts``: their last-byte
     times, computed if not given); ``run_start``: :func:`late_run_starts`'s value for the
     cycle (default: its own boundary); ``own_cpu``: the stalls of the CPUs the host is
     pinned to; ``behind_stalled_reply``: the reply queued in a busy stretch of the line
-    that holds the reply of a miss put down to a stall."""
+    that holds the reply of a miss put down to a stall; ``backlog``: the host's time on
+    replies a stall left with no chance (:mod:`valter.stall_backlog`)."""
     lasts = [f[1] for f in frames] if lasts is None else lasts
     if not isinstance(stalls, Spans):
         stalls = Spans(stalls)
     start = (w.boundary if run_start is None else run_start) - LOOKBACK_S
     own = min(w.request_late_s, stalls.overlap(start, w.request_last))
     controller_late = w.request_late_s - own > REQUEST_SLACK_S
+
+    def queued(end: float) -> float:  # the host was busy with the stall's backlog
+        return 0.0 if backlog is None else backlog.unstalled(w.request_last, end, stalls)
+
     if w.reply_first is None:
-        stalled = stalls.overlap(w.request_last, w.due)
+        stalled = stalls.overlap(w.request_last, w.due) + queued(w.due)
         cause = (
             "host_stall"
             if stalled >= (w.due - w.request_last) - limit_s
@@ -265,11 +277,13 @@ def attribute(
     cause = miss_cause = None
     if response > limit_s:
         excused = waiting_stalled(stalls, w, host, w.reply_first, own_cpu)
+        excused += queued(w.reply_first)
         cause = "host_stall" if excused >= response - limit_s else largest
     if w.miss:
         assert w.reply_last is not None
         late = w.reply_last - w.due
         stalled_for = waiting_stalled(stalls, w, host, w.reply_last, own_cpu) + own
+        stalled_for += queued(w.reply_last)
         if behind_stalled_reply and ahead_kind:
             stalled_for += parts["frame_ahead"]
         if stalled_for >= late:
@@ -302,6 +316,7 @@ def attribute_all(
     starts = late_run_starts([w.boundary for w in windows], [w.request_late_s for w in windows])
     out: list[Attribution] = []
     stalled_reply = float("-inf")  # first byte of the latest reply of a stall's miss
+    backlog = StallBacklog()
     for i, w in enumerate(windows):
         times = None if host is None else host.get(i)
         run = (
@@ -311,9 +326,12 @@ def attribute_all(
         found = attribute(
             w, stall_spans, frame_spans, byte_s, times, limit_s, lasts=lasts,
             run_start=starts[i], own_cpu=own_cpu, behind_stalled_reply=behind,
+            backlog=backlog,
         )  # fmt: skip
         if found.miss_cause == "host_stall" and w.reply_first is not None:
             stalled_reply = w.reply_first
+            if times is not None and w.request_last > w.due - limit_s:
+                backlog.add(times.read, times.written, w.due - w.boundary)
         out.append(found)
     return out
 
