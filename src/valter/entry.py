@@ -22,13 +22,15 @@ away then (``| head -c0``) does not turn the work done into a failure.
 
 from __future__ import annotations
 
+import contextlib
 import errno
 import faulthandler
 import functools
 import os
+import select
 import signal
 import sys
-import threading
+import time
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from typing import Any, TextIO
@@ -154,10 +156,44 @@ def report_of_done_work(prog: str) -> Iterator[None]:
             print(f"{prog}: done, but its report is lost: {exc.strerror}", file=sys.stderr)
 
 
-def stop_on_signals() -> threading.Event:
-    """An event SIGINT and SIGTERM set: a long-running command waits on it and then shuts
-    down cleanly (exit 0), whichever of the two stopped it."""
-    stop = threading.Event()
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, lambda *_: stop.set())
-    return stop
+class SignalStop:
+    """Set by SIGINT or SIGTERM: a long-running command waits on it (:meth:`wait`) and then
+    shuts down cleanly (exit 0), whichever of the two stopped it.
+
+    The handler takes no lock: it appends to a list and writes a byte to a pipe that
+    :meth:`wait` selects on. A ``threading.Event`` set from the handler did not do: its
+    ``set`` takes the event's lock, and a second signal that came while the first handler
+    held it ran the handler again inside it, which then waited for that lock for ever (3
+    of 30 processes sent 300 SIGTERMs at once hung so; tests/test_entry_signals.py); so
+    did any signal that came while the main thread's own timed ``wait`` held it."""
+
+    def __init__(self) -> None:
+        self._read, self._write = os.pipe()
+        os.set_blocking(self._write, False)
+        self._signals: list[int] = []
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(sig, self._on_signal)
+
+    def _on_signal(self, signum: int, _frame: object) -> None:
+        self._signals.append(signum)
+        with contextlib.suppress(BlockingIOError):  # the pipe is full: a wake-up waits
+            os.write(self._write, b"s")
+
+    def is_set(self) -> bool:
+        return bool(self._signals)
+
+    def wait(self, timeout: float | None = None) -> bool:
+        """Wait until a stop signal has come, at most ``timeout`` s (None: no limit);
+        whether one has."""
+        deadline = None if timeout is None else time.monotonic() + timeout
+        while not self._signals:
+            left = None if deadline is None else deadline - time.monotonic()
+            if left is not None and left <= 0:
+                break
+            select.select([self._read], [], [], left)  # a signal wakes it (PEP 475)
+        return bool(self._signals)
+
+
+def stop_on_signals() -> SignalStop:
+    """What SIGINT and SIGTERM set from now on (:class:`SignalStop`)."""
+    return SignalStop()

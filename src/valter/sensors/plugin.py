@@ -180,14 +180,14 @@ def _run_until_stopped(
     process ends here, without the interpreter's finalization (see the end)."""
     from valter.bus.session import open_session
 
-    stop_requested = threading.Event()
     runners: list[PluginRunner] = []
     code: list[int] = []
-    stopped_at: list[float] = []
+    stopped_at: list[float] = []  # the stop signals' times; non-empty: stop
 
     def on_signal(_signum: int, _frame: object) -> None:
+        # No lock in here (valter.entry.SignalStop says why): a list append and the
+        # runner's SimpleQueue put, which is safe in a signal handler.
         stopped_at.append(time.monotonic())
-        stop_requested.set()
         for runner in runners:
             runner.stop()
 
@@ -203,7 +203,7 @@ def _run_until_stopped(
                 plugin, session, args.robot, args.sensor_id, args.trigger, args.rate, signer
             )
             runners.append(runner)
-            if stop_requested.is_set():  # after the append: on_signal or this sees it
+            if stopped_at:  # after the append: on_signal or this sees it
                 runner.stop()
             try:
                 runner.run()
@@ -219,7 +219,7 @@ def _run_until_stopped(
     stacks_on_sigusr1()
     worker = threading.Thread(target=work, name=f"{prog}-worker", daemon=True)
     worker.start()
-    while worker.is_alive() and not stop_requested.is_set():
+    while worker.is_alive() and not stopped_at:
         worker.join(0.5)  # a timed join: the signal handlers run meanwhile
     if stopped_at:  # the deadline counts from the signal, not from this join's start
         worker.join(max(0.0, stopped_at[0] + SHUTDOWN_DEADLINE_S - time.monotonic()))
