@@ -22,6 +22,7 @@ away then (``| head -c0``) does not turn the work done into a failure.
 
 from __future__ import annotations
 
+import atexit
 import contextlib
 import errno
 import faulthandler
@@ -156,6 +157,9 @@ def report_of_done_work(prog: str) -> Iterator[None]:
             print(f"{prog}: done, but its report is lost: {exc.strerror}", file=sys.stderr)
 
 
+_STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+
 class SignalStop:
     """Set by SIGINT or SIGTERM: a long-running command waits on it (:meth:`wait`) and then
     shuts down cleanly (exit 0), whichever of the two stopped it.
@@ -165,14 +169,18 @@ class SignalStop:
     ``set`` takes the event's lock, and a second signal that came while the first handler
     held it ran the handler again inside it, which then waited for that lock for ever (3
     of 30 processes sent 300 SIGTERMs at once hung so; tests/test_entry_signals.py); so
-    did any signal that came while the main thread's own timed ``wait`` held it."""
+    did any signal that came while the main thread's own timed ``wait`` held it.
+    At exit the two signals are ignored: the interpreter's finalization gives them back
+    their default action, and a late one of a burst then killed a process that had
+    stopped cleanly (exit -15 instead of 0)."""
 
     def __init__(self) -> None:
         self._read, self._write = os.pipe()
         os.set_blocking(self._write, False)
         self._signals: list[int] = []
-        for sig in (signal.SIGINT, signal.SIGTERM):
+        for sig in _STOP_SIGNALS:
             signal.signal(sig, self._on_signal)
+        atexit.register(_ignore_stop_signals)
 
     def _on_signal(self, signum: int, _frame: object) -> None:
         self._signals.append(signum)
@@ -192,6 +200,11 @@ class SignalStop:
                 break
             select.select([self._read], [], [], left)  # a signal wakes it (PEP 475)
         return bool(self._signals)
+
+
+def _ignore_stop_signals() -> None:
+    for sig in _STOP_SIGNALS:
+        signal.signal(sig, signal.SIG_IGN)
 
 
 def stop_on_signals() -> SignalStop:
