@@ -167,9 +167,10 @@ class SignalStop:
     The handler takes no lock: it appends to a list and writes a byte to a pipe that
     :meth:`wait` selects on. A ``threading.Event`` set from the handler did not do: its
     ``set`` takes the event's lock, and a second signal that came while the first handler
-    held it ran the handler again inside it, which then waited for that lock for ever (3
-    of 30 processes sent 300 SIGTERMs at once hung so; tests/test_entry_signals.py); so
-    did any signal that came while the main thread's own timed ``wait`` held it.
+    held it ran the handler again inside it, which then waited for that lock for ever (in
+    a scratch run 3 of 30 processes sent 300 SIGTERMs at once hung so; the regression
+    test is tests/test_entry_signals.py), and so would a signal that came while the main
+    thread's own timed ``wait`` held it.
     At exit the two signals are ignored: the interpreter's finalization gives them back
     their default action, and a late one of a burst then killed a process that had
     stopped cleanly (exit -15 instead of 0)."""
