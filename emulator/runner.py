@@ -20,8 +20,6 @@ or when the JSON events can no longer be written to stdout (a clean stop, exit 1
 
 from __future__ import annotations
 
-import contextlib
-import os
 import select
 import signal
 import sys
@@ -37,7 +35,7 @@ from emulator.serial_side import SerialSide
 from emulator.session import ControllerSession
 from emulator.terminal import Terminal
 from emulator.truth import TruthPublisher
-from valter.entry import EXIT_FAILURE, EXIT_OK
+from valter.entry import EXIT_FAILURE, EXIT_OK, SignalStop
 from valter.protocol import ErrorCode
 
 FLUSH_TIMEOUT_S = 5.0
@@ -70,7 +68,7 @@ class Emulator:
         self.lateness = Lateness(controller.cycle_s)
         self.request_timing = RequestTiming(serial, controller.cycle_s)
         self.flushed = True  # False if exit_when_done gave up waiting for the host
-        self._wakeup = Wakeup()
+        self._wakeup = SignalStop()
         self._done: tuple[int, float] | None = None  # exit code and flush deadline
         self._was_running = False
         self._gave_up: tuple[int, int, bool] | None = None
@@ -295,35 +293,3 @@ class Emulator:
         self.session.tick(self.now())
         self._send()
         self.out.events(self.session.events)
-
-
-class Wakeup:
-    """SIGINT and SIGTERM, as a descriptor the loop's select wakes on: :attr:`signal` is
-    the signal received (None: none yet)."""
-
-    def __init__(self) -> None:
-        self.signal: int | None = None
-        self._read, self._write = os.pipe()
-        os.set_blocking(self._read, False)
-        os.set_blocking(self._write, False)
-
-    def install(self) -> None:
-        for signum in (signal.SIGINT, signal.SIGTERM):
-            signal.signal(signum, self._on_signal)
-
-    def _on_signal(self, signum: int, _frame: object) -> None:
-        self.signal = signum
-        with contextlib.suppress(BlockingIOError):
-            os.write(self._write, b"s")
-
-    def fileno(self) -> int:
-        return self._read
-
-    def drain(self) -> None:
-        with contextlib.suppress(BlockingIOError):
-            os.read(self._read, 64)
-
-    def close(self) -> None:
-        for fd in (self._read, self._write):
-            with contextlib.suppress(OSError):
-                os.close(fd)

@@ -67,3 +67,18 @@ def test_a_sensor_plugin_ends_after_a_burst_of_sigterms() -> None:
             _burst(proc.pid)
             _, err = proc.communicate(timeout=15)
         assert proc.returncode == 0, err
+
+
+def test_the_emulator_ends_with_exit_0_after_a_burst_of_sigterms() -> None:
+    """The emulator takes its stop signals with the same ``SignalStop`` (its loop selects on
+    it): exit 0 after a stop signal (docs/emulator.md), here too."""
+    from tests.test_emulator_process_startup import Emulator
+
+    for _ in range(3):
+        emulator = Emulator("--no-truth")
+        try:
+            assert _catches_sigterm(emulator.proc.pid)
+            _burst(emulator.proc.pid)
+            assert emulator.wait() == 0
+        finally:
+            emulator.stop()

@@ -161,46 +161,70 @@ _STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
 
 
 class SignalStop:
-    """Set by SIGINT or SIGTERM: a long-running command waits on it (:meth:`wait`) and then
-    shuts down cleanly (exit 0), whichever of the two stopped it.
+    """SIGINT and SIGTERM, once :meth:`install` has taken them: a long-running command waits
+    for them (:meth:`wait`) or selects on :meth:`fileno` beside its other descriptors (the
+    emulator's loop), then shuts down cleanly (exit 0), whichever of the two stopped it.
+    :attr:`signal` is the latest signal received (None: none yet).
 
-    The handler takes no lock: it appends to a list and writes a byte to a pipe that
-    :meth:`wait` selects on. A ``threading.Event`` set from the handler did not do: its
-    ``set`` takes the event's lock, and a second signal that came while the first handler
-    held it ran the handler again inside it, which then waited for that lock for ever (in
-    a scratch run 3 of 30 processes sent 300 SIGTERMs at once hung so; the regression
-    test is tests/test_entry_signals.py), and so would a signal that came while the main
-    thread's own timed ``wait`` held it.
+    The handler takes no lock: it notes the signal and writes a byte to a pipe. A
+    ``threading.Event`` set from the handler did not do: its ``set`` takes the event's
+    lock, and a second signal that came while the first handler held it ran the handler
+    again inside it, which then waited for that lock for ever (in a scratch run 3 of 30
+    processes sent 300 SIGTERMs at once hung so; the regression test is
+    tests/test_entry_signals.py), and so would a signal that came while the main thread's
+    own timed ``wait`` held it.
     At exit the two signals are ignored: the interpreter's finalization gives them back
     their default action, and a late one of a burst then killed a process that had
     stopped cleanly (exit -15 instead of 0)."""
 
     def __init__(self) -> None:
+        self.signal: int | None = None
         self._read, self._write = os.pipe()
+        os.set_blocking(self._read, False)
         os.set_blocking(self._write, False)
-        self._signals: list[int] = []
+        self._closed = False
+
+    def install(self) -> SignalStop:
+        """Take SIGINT and SIGTERM from now on (from the main thread); returns itself."""
         for sig in _STOP_SIGNALS:
             signal.signal(sig, self._on_signal)
         atexit.register(_ignore_stop_signals)
+        return self
 
     def _on_signal(self, signum: int, _frame: object) -> None:
-        self._signals.append(signum)
-        with contextlib.suppress(BlockingIOError):  # the pipe is full: a wake-up waits
-            os.write(self._write, b"s")
+        self.signal = signum
+        if not self._closed:
+            with contextlib.suppress(OSError):  # full: a wake-up already waits
+                os.write(self._write, b"s")
 
     def is_set(self) -> bool:
-        return bool(self._signals)
+        return self.signal is not None
 
     def wait(self, timeout: float | None = None) -> bool:
         """Wait until a stop signal has come, at most ``timeout`` s (None: no limit);
         whether one has."""
         deadline = None if timeout is None else time.monotonic() + timeout
-        while not self._signals:
+        while self.signal is None:
             left = None if deadline is None else deadline - time.monotonic()
             if left is not None and left <= 0:
                 break
             select.select([self._read], [], [], left)  # a signal wakes it (PEP 475)
-        return bool(self._signals)
+            self.drain()
+        return self.signal is not None
+
+    def fileno(self) -> int:
+        """The descriptor that is readable once a signal came (:meth:`drain` empties it)."""
+        return self._read
+
+    def drain(self) -> None:
+        with contextlib.suppress(BlockingIOError):
+            os.read(self._read, 64)
+
+    def close(self) -> None:
+        self._closed = True
+        for fd in (self._read, self._write):
+            with contextlib.suppress(OSError):
+                os.close(fd)
 
 
 def _ignore_stop_signals() -> None:
@@ -210,4 +234,4 @@ def _ignore_stop_signals() -> None:
 
 def stop_on_signals() -> SignalStop:
     """What SIGINT and SIGTERM set from now on (:class:`SignalStop`)."""
-    return SignalStop()
+    return SignalStop().install()
